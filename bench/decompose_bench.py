@@ -142,6 +142,16 @@ def bench_wavelet(shape):
     return rows
 
 
+def bench_padded(shape):
+    """A size the wavelet must pad (no PyWavelets peer: its odd-length periodization is
+    another transform): decompose_volume (padded volume, coefficient loop)."""
+    t, h, w = shape
+    out, wall, rss = timed([EXE, "wavelet", *map(str, shape), "volume", "5"])
+    r = json.loads(out)
+    return {"shape": list(shape), "seconds": r["seconds"], "cpu_seconds": r["cpu_seconds"], "peak_rss_bytes": rss,
+            "volume_copies": rss / (t * h * w * 8), "transform": r["transform"]}
+
+
 def bench_gaussian(h, w, reps):
     import cv2
 
@@ -202,6 +212,7 @@ def main():
         "check_96": check_wavelet((96, 96, 96)),
         "wavelet": bench_wavelet(shape),
         "wavelet_shape": shape,
+        "padded": bench_padded((30, 120, 214) if a.quick else (100, 480, 854)),
         "gaussian": bench_gaussian(*gsize, 2 if a.quick else 3),
     }
     with open(os.path.join(OUT, "decompose_bench.json"), "w") as f:
@@ -215,6 +226,9 @@ def main():
         if "seconds" in v:
             print(f"| {k} | {v['seconds']:.2f} | {v['cpu_seconds']:.2f} | {peer['seconds'] / v['seconds']:.1f} | "
                   f"{peer['cpu_seconds'] / v['cpu_seconds']:.1f} | {v['peak_rss_bytes'] / 2**30:.2f} | {v['volume_copies']:.2f} |")
+    pd = res["padded"]
+    print(f"| shimmer decompose_volume, {pd['shape']} ({pd['transform']}) | {pd['seconds']:.2f} | {pd['cpu_seconds']:.2f} | | | "
+          f"{pd['peak_rss_bytes'] / 2**30:.2f} | {pd['volume_copies']:.2f} |")
     print(f"one wavelet3d transform: forward {wv['shimmer transform']['forward']:.3f} s, inverse {wv['shimmer transform']['inverse']:.3f} s")
     print("agreement with PyWavelets on 96³ (relative L2):", json.dumps(res["check_96"]))
     g = res["gaussian"]

@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! decompose_bench wavelet T H W LOOP ITER [IN.c64 OUT_PREFIX]
-//!     LOOP = coef | signal; ITER iterations exactly (tolerance 0); the volume is read from
+//!     LOOP = coef | signal | volume (`decompose`, `decompose_signal_domain`,
+//!     `decompose_volume`); ITER iterations exactly (tolerance 0); the volume is read from
 //!     IN.c64 (raw little-endian complex64, T×H×W) or made up; with OUT_PREFIX the cartoon and
 //!     texture are written as OUT_PREFIX.u.c64 and OUT_PREFIX.v.c64.
 //! decompose_bench transform T H W REPS      forward + inverse of wavelet3d db6, 3 levels
@@ -16,7 +17,9 @@ use std::time::Instant;
 
 use ndarray::Array3;
 use shimmer::core::{Complex, Flow, FlowVolume, NoProgress};
-use shimmer::decompose::{decompose, decompose_signal_domain, plan, DecomposeParams, TransformKind, Wavelet3dParams};
+use shimmer::decompose::{
+    decompose, decompose_signal_domain, decompose_volume, plan, DecomposeParams, TransformKind, Wavelet3dParams,
+};
 use shimmer::motion::{GaussianParams, GaussianSmoother};
 
 /// This process's CPU time (user + system, all threads) in seconds, from `/proc/self/stat`
@@ -78,7 +81,7 @@ fn main() {
     match args.get(1).map(String::as_str) {
         Some("wavelet") => {
             let (t, h, w) = (arg(&args, 2), arg(&args, 3), arg(&args, 4));
-            let signal = args[5] == "signal";
+            let mode = args[5].clone();
             let iterations = arg(&args, 6);
             let t0 = Instant::now();
             let f = match args.get(7) {
@@ -96,10 +99,10 @@ fn main() {
             let t1 = Instant::now();
             let c1 = cpu_seconds();
             let f = FlowVolume::from_complex(f);
-            let d = if signal {
-                decompose_signal_domain(f, p.as_ref(), &params, &NoProgress)
-            } else {
-                decompose(f, p.as_ref(), &params, &NoProgress)
+            let d = match mode.as_str() {
+                "signal" => decompose_signal_domain(f, p.as_ref(), &params, &NoProgress),
+                "volume" => decompose_volume(f, &kind, &params, &NoProgress),
+                _ => decompose(f, p.as_ref(), &params, &NoProgress),
             }
             .unwrap();
             let secs = t1.elapsed().as_secs_f64();
@@ -110,7 +113,7 @@ fn main() {
             }
             println!(
                 "{{\"stage\":\"wavelet\",\"loop\":\"{}\",\"shape\":[{t},{h},{w}],\"transform\":\"{}\",\"iterations\":{},\"seconds\":{secs:.4},\"cpu_seconds\":{cpu:.2},\"input_seconds\":{t_input:.4},\"threads\":{}}}",
-                if signal { "signal" } else { "coef" },
+                mode,
                 p.name(),
                 d.iterations,
                 rayon::current_num_threads()

@@ -231,6 +231,10 @@ fn run_scaled(
         None => normalisation_scale(&f)?,
     };
     let mut f = f.into_complex();
+    if !f.is_standard_layout() {
+        // The loops run over plain slices.
+        f = f.as_standard_layout().into_owned();
+    }
     let inv = 1.0 / scale;
     f.par_mapv_inplace(|z| z * inv);
     progress.start(params.max_iterations as u64, "decompose");
@@ -276,13 +280,22 @@ fn range(f: &Array3<Complex>) -> Result<(f32, f32)> {
     Ok(if lo.is_finite() { (lo, hi) } else { (0.0, 0.0) })
 }
 
-/// `‖a − b‖₂²` in f64, summed in fixed chunks.
-fn dist_sqr(a: &Array3<Complex>, b: &Array3<Complex>) -> f64 {
-    let (a, b) = (a.as_slice().expect("contiguous"), b.as_slice().expect("contiguous"));
-    let parts: Vec<f64> = a
-        .par_chunks(CHUNK)
-        .zip(b.par_chunks(CHUNK))
-        .map(|(x, y)| x.iter().zip(y).map(|(p, q)| f64::from((p - q).norm_sqr())).sum())
+/// `Σ |x − r|²` over the old contents of `r` (in f64, fixed chunks), then `r = f − x`.
+fn sub_and_dist(r: &mut Array3<Complex>, f: &Array3<Complex>, x: &Array3<Complex>) -> f64 {
+    let r = r.as_slice_mut().expect("contiguous");
+    let (f, x) = (f.as_slice().expect("contiguous"), x.as_slice().expect("contiguous"));
+    let parts: Vec<f64> = r
+        .par_chunks_mut(CHUNK)
+        .zip(f.par_chunks(CHUNK))
+        .zip(x.par_chunks(CHUNK))
+        .map(|((r, f), x)| {
+            let mut s = 0f64;
+            for ((ri, fi), xi) in r.iter_mut().zip(f).zip(x) {
+                s += f64::from((xi - *ri).norm_sqr());
+                *ri = fi - xi;
+            }
+            s
+        })
         .collect();
     parts.iter().sum()
 }
@@ -305,21 +318,22 @@ fn signal_loop(
     let mut r = Array3::<Complex>::zeros(f.dim());
     let mut c: Coefficients = transform.new_coefficients();
     let mut changes = Vec::new();
+    // Each change is summed in the same pass that forms the next step's input.
+    sub_into(&mut r, &f, &u);
     for _ in 0..params.max_iterations {
         // v-step: r = f − u; v_new = r − P(r, 2μ) = W*(c − CShrink(c, 2μ)), c = W r.
-        sub_into(&mut r, &f, &u);
         transform.forward(r.view(), &mut c);
         cshrink_residual_coefficients(&mut c, t_mu);
         transform.inverse(&c, r.view_mut());
-        let dv = dist_sqr(&r, &v).sqrt();
         std::mem::swap(&mut r, &mut v);
-        // u-step: u_new = P(f − v, 2λ).
-        sub_into(&mut r, &f, &v);
+        // u-step: u_new = P(f − v, 2λ); r = f − v_new while ‖v_new − v_old‖ is summed.
+        let dv = sub_and_dist(&mut r, &f, &v).sqrt();
         transform.forward(r.view(), &mut c);
         cshrink_coefficients(&mut c, t_lambda);
         transform.inverse(&c, r.view_mut());
-        let du = dist_sqr(&r, &u).sqrt();
         std::mem::swap(&mut r, &mut u);
+        // The next v-step's r = f − u_new, with ‖u_new − u_old‖.
+        let du = sub_and_dist(&mut r, &f, &u).sqrt();
         changes.push(IterationChange { du, dv });
         progress.advance(1);
         if du.max(dv) < params.tolerance {

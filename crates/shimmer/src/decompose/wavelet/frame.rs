@@ -123,14 +123,22 @@ pub(crate) fn copy_block_in(
     }
 }
 
-/// One analysis level of an `h × w` frame whose rows `load(r, row)` provides, written straight
-/// into the four quadrant planes (`h/2 × w/2` each, contiguous; numbering as above): no
-/// frame-sized copy on either side.
+/// Where [`analysis_level_split`] reads its rows.
+pub(crate) enum RowSource<'a> {
+    /// A contiguous `h × w` frame, read in place.
+    Frame(&'a [Complex]),
+    /// A function writing row `r` into the buffer it is given (zero padding, strided input).
+    Load(&'a (dyn Fn(usize, &mut [Complex]) + Sync)),
+}
+
+/// One analysis level of an `h × w` frame read from `rows`, written straight into the four
+/// quadrant planes (`h/2 × w/2` each, contiguous; numbering as above): no frame-sized copy
+/// on either side.
 pub(crate) fn analysis_level_split(
     fp: &FilterPair,
     h: usize,
     w: usize,
-    load: impl Fn(usize, &mut [Complex]),
+    rows: RowSource<'_>,
     s: &mut FrameScratch,
     quads: [&mut [Complex]; 4],
 ) {
@@ -138,9 +146,15 @@ pub(crate) fn analysis_level_split(
     tmp.resize(h * w, Complex::default());
     frame.resize(w, Complex::default());
     for r in 0..h {
-        load(r, &mut frame[..w]);
+        let src: &[Complex] = match rows {
+            RowSource::Frame(f) => &f[r * w..(r + 1) * w],
+            RowSource::Load(load) => {
+                load(r, &mut frame[..w]);
+                &frame[..w]
+            }
+        };
         let (lo, hi) = tmp[r * w..(r + 1) * w].split_at_mut(w / 2);
-        analysis_row(fp, &frame[..w], lo, hi, row);
+        analysis_row(fp, src, lo, hi, row);
     }
     let t = as_f32(&tmp[..h * w]);
     let [q0, q1, q2, q3] = quads;
@@ -149,16 +163,17 @@ pub(crate) fn analysis_level_split(
     analysis_lines(fp, &t[w..], 2 * w, h, w, as_f32_mut(q1), as_f32_mut(q3), w);
 }
 
-/// One synthesis level from four quadrant planes, the inverse of [`analysis_level_split`];
-/// `store(r, row)` receives rows `0..rows` of the result (fewer than `h` to crop).
+/// One synthesis level from four quadrant planes, the inverse of [`analysis_level_split`],
+/// into the contiguous `fh × fw` frame `dst` (the top-left corner of the result: `fh < h`
+/// or `fw < w` crops).
 pub(crate) fn synthesis_level_merge(
     fp: &FilterPair,
     h: usize,
     w: usize,
     quads: [&[Complex]; 4],
     s: &mut FrameScratch,
-    rows: usize,
-    mut store: impl FnMut(usize, &[Complex]),
+    dst: &mut [Complex],
+    (fh, fw): (usize, usize),
 ) {
     let FrameScratch { frame, tmp, row } = s;
     tmp.resize(h * w, Complex::default());
@@ -169,9 +184,14 @@ pub(crate) fn synthesis_level_merge(
         synthesis_lines(fp, as_f32(q0), as_f32(q2), w, h, w, t, 2 * w);
         synthesis_lines(fp, as_f32(q1), as_f32(q3), w, h, w, &mut t[w..], 2 * w);
     }
-    for r in 0..rows {
+    for r in 0..fh {
         let (lo, hi) = tmp[r * w..(r + 1) * w].split_at(w / 2);
-        synthesis_row(fp, lo, hi, &mut frame[..w], row);
-        store(r, &frame[..w]);
+        let out = &mut dst[r * fw..(r + 1) * fw];
+        if fw == w {
+            synthesis_row(fp, lo, hi, out, row);
+        } else {
+            synthesis_row(fp, lo, hi, &mut frame[..w], row);
+            out.copy_from_slice(&frame[..fw]);
+        }
     }
 }

@@ -51,13 +51,6 @@ pub(crate) fn as_f32_mut(s: &mut [Complex]) -> &mut [f32] {
     unsafe { std::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len() * 2) }
 }
 
-#[inline(always)]
-fn axpy_pair(y: &mut [f32], a: f32, x: &[f32], b: f32, z: &[f32]) {
-    for ((p, &u), &w) in y.iter_mut().zip(x).zip(z) {
-        *p += a * u + b * w;
-    }
-}
-
 /// Analysis along lines. `input` holds `n` lines (`n` even) of `lanes` floats, line `i` at
 /// `input[i * in_stride ..]`; the `n / 2` approximation lines go to `lo` and the detail lines
 /// to `hi`, line `j` at `[j * out_stride ..]`.
@@ -202,7 +195,18 @@ fn analysis_row_impl(fp: &FilterPair, x: &[Complex], lo: &mut [Complex], hi: &mu
     let ext = half + taps2;
     s.even.resize(ext, Complex::default());
     s.odd.resize(ext, Complex::default());
-    for p in 0..ext {
+    // Inside the row the pairs (x[2p + shift], x[2p + 1 + shift]) are consecutive samples.
+    let p0 = ((-fp.shift).max(0) as usize).div_ceil(2);
+    let p1 = (((n as isize - 1 - fp.shift) / 2).max(0) as usize).min(ext).max(p0);
+    if p1 > p0 {
+        let base = (2 * p0 as isize + fp.shift) as usize;
+        let pairs = x[base..base + 2 * (p1 - p0)].chunks_exact(2);
+        for ((e, o), pair) in s.even[p0..p1].iter_mut().zip(&mut s.odd[p0..p1]).zip(pairs) {
+            *e = pair[0];
+            *o = pair[1];
+        }
+    }
+    for p in (0..p0).chain(p1..ext) {
         s.even[p] = x[wrap(2 * p as isize + fp.shift, n)];
         s.odd[p] = x[wrap(2 * p as isize + 1 + fp.shift, n)];
     }
@@ -249,24 +253,57 @@ fn synthesis_row_impl(fp: &FilterPair, lo: &[Complex], hi: &[Complex], out: &mut
     // its even (y[2r]) and odd (y[2r + 1]) samples, r < half + taps2 − 1; then folded:
     // x[(q + shift) mod n] += y[q].
     let ext = half + taps2;
-    s.even.clear();
     s.even.resize(ext, Complex::default());
-    s.odd.clear();
     s.odd.resize(ext, Complex::default());
     {
         let (ye, yo) = (as_f32_mut(&mut s.even), as_f32_mut(&mut s.odd));
         let (a, d) = (as_f32(lo), as_f32(hi));
-        let len = 2 * half;
-        for m in 0..taps2 {
-            let (h0, h1, g0, g1) = (fp.h[2 * m], fp.h[2 * m + 1], fp.g[2 * m], fp.g[2 * m + 1]);
-            axpy_pair(&mut ye[2 * m..2 * m + len], h0, a, g0, d);
-            axpy_pair(&mut yo[2 * m..2 * m + len], h1, a, g1, d);
+        // y[r] = Σ_m h[·]·a[r − m] + g[·]·d[r − m] over the m with 0 ≤ r − m < half, in
+        // floats (2 per sample). Inside, every m counts: blocks of CH floats in registers.
+        let (inner0, inner1) = (2 * (taps2 - 1), 2 * half);
+        let mut c = inner0;
+        while c + CH <= inner1 {
+            let (mut ae, mut ao) = ([0f32; CH], [0f32; CH]);
+            for m in 0..taps2 {
+                let (h0, h1, g0, g1) = (fp.h[2 * m], fp.h[2 * m + 1], fp.g[2 * m], fp.g[2 * m + 1]);
+                let src = c - 2 * m;
+                let av: &[f32; CH] = a[src..src + CH].try_into().expect("CH lanes");
+                let dv: &[f32; CH] = d[src..src + CH].try_into().expect("CH lanes");
+                for l in 0..CH {
+                    ae[l] += h0 * av[l] + g0 * dv[l];
+                    ao[l] += h1 * av[l] + g1 * dv[l];
+                }
+            }
+            ye[c..c + CH].copy_from_slice(&ae);
+            yo[c..c + CH].copy_from_slice(&ao);
+            c += CH;
+        }
+        for f in (0..inner0).chain(c..2 * ext) {
+            let (r, part) = (f / 2, f % 2);
+            let (mut se, mut so) = (0f32, 0f32);
+            for m in 0..taps2 {
+                if r >= m && r - m < half {
+                    let src = 2 * (r - m) + part;
+                    se += fp.h[2 * m] * a[src] + fp.g[2 * m] * d[src];
+                    so += fp.h[2 * m + 1] * a[src] + fp.g[2 * m + 1] * d[src];
+                }
+            }
+            ye[f] = se;
+            yo[f] = so;
         }
     }
-    out.fill(Complex::default());
-    for r in 0..ext {
-        out[wrap(2 * r as isize + fp.shift, n)] += s.even[r];
-        out[wrap(2 * r as isize + 1 + fp.shift, n)] += s.odd[r];
+    // Folded: x[(2r + shift) mod n] = Σ_k y_even[r + k·half] (several terms only where the
+    // row is shorter than the filter), the same for the odd samples at 2r + 1 + shift.
+    for r in 0..half {
+        let (mut e, mut o) = (s.even[r], s.odd[r]);
+        let mut q = r + half;
+        while q < ext {
+            e += s.even[q];
+            o += s.odd[q];
+            q += half;
+        }
+        out[wrap(2 * r as isize + fp.shift, n)] = e;
+        out[wrap(2 * r as isize + 1 + fp.shift, n)] = o;
     }
 }
 

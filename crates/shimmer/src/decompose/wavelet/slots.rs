@@ -2,6 +2,8 @@
 //! time sample, possibly spread over several bands), loading frames with zero padding, and
 //! writing a cropped result into the caller's volume.
 
+use std::sync::Mutex;
+
 use ndarray::{ArrayView3, ArrayViewMut3, Axis};
 use rayon::prelude::*;
 
@@ -91,4 +93,37 @@ pub(crate) fn with_contiguous(mut out: ArrayViewMut3<'_, Complex>, f: impl FnOnc
 /// `n` rounded up to a multiple of `2^levels`.
 pub(crate) fn padded_len(n: usize, levels: usize) -> usize {
     n.div_ceil(1 << levels) << levels
+}
+
+/// Work buffers kept by a plan between calls (the approximations of intermediate levels):
+/// reusing them saves the kernel zeroing fresh pages on every transform. A call takes what
+/// it needs and gives it back; concurrent calls on one plan just allocate more.
+#[derive(Debug, Default)]
+pub(crate) struct ScratchPool(Mutex<Vec<Vec<Complex>>>);
+
+impl Clone for ScratchPool {
+    fn clone(&self) -> Self {
+        ScratchPool::default()
+    }
+}
+
+impl ScratchPool {
+    /// A buffer of `len` samples (contents unspecified: the caller overwrites all of it).
+    pub fn take(&self, len: usize) -> Vec<Complex> {
+        let mut pool = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let mut v = match pool.iter().position(|b| b.capacity() >= len) {
+            Some(i) => pool.swap_remove(i),
+            None => Vec::with_capacity(len),
+        };
+        drop(pool);
+        v.resize(len, Complex::default());
+        v
+    }
+
+    /// Returns a buffer for later calls.
+    pub fn give(&self, v: Vec<Complex>) {
+        if v.capacity() > 0 {
+            self.0.lock().unwrap_or_else(|e| e.into_inner()).push(v);
+        }
+    }
 }

@@ -20,9 +20,9 @@ use ndarray::{ArrayView3, ArrayViewMut3, Axis};
 use rayon::prelude::*;
 
 use super::filters::{FilterPair, Wavelet};
-use super::frame::{analysis_level_split, synthesis_level_merge, FrameScratch};
+use super::frame::{analysis_level_split, synthesis_level_merge, FrameScratch, RowSource};
 use super::kernels::{analysis_lines, synthesis_lines};
-use super::slots::{along_slots, padded_len, with_contiguous};
+use super::slots::{along_slots, padded_len, with_contiguous, ScratchPool};
 use crate::core::Complex;
 use crate::decompose::error::{Error, Result};
 use crate::decompose::{Band, Coefficients, Transform};
@@ -30,11 +30,11 @@ use crate::decompose::{Band, Coefficients, Transform};
 /// Parameters of [`Wavelet3d`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Wavelet3dParams {
-    /// The wavelet. Default `db6`, the authors' choice (Gilles et al. 2018, Section 4).
+    /// The wavelet. Default `db6`, the authors' choice (issue 5).
     pub wavelet: Wavelet,
     /// The largest number of levels `L` (≥ 1). The plan uses `min(levels, max level of the
     /// shortest axis)` (PyWavelets' `dwt_max_level`), so short volumes get fewer levels;
-    /// [`Wavelet3d::levels`] says how many. Default 3 (the authors' MATLAB code).
+    /// [`Wavelet3d::levels`] says how many. Default 3 (issue 5).
     pub levels: usize,
 }
 
@@ -55,6 +55,9 @@ pub struct Wavelet3d {
     wavelet: Wavelet,
     levels: usize,
     fp: FilterPair,
+    /// The approximations of intermediate levels, kept between calls (at most 1/7 of a
+    /// volume: 1/8 + 1/64 + …).
+    pool: ScratchPool,
 }
 
 impl Wavelet3d {
@@ -97,6 +100,7 @@ impl Wavelet3d {
             wavelet: wv,
             levels,
             fp: FilterPair::new(wv),
+            pool: ScratchPool::default(),
         })
     }
 
@@ -164,7 +168,7 @@ impl Transform for Wavelet3d {
             let mut next = if l == self.levels {
                 Vec::new()
             } else {
-                vec![Complex::default(); to * plane]
+                self.pool.take(to * plane)
             };
             let approx: &mut [Complex] = if l == self.levels {
                 &mut bands_head[0].data
@@ -204,25 +208,29 @@ impl Transform for Wavelet3d {
                     if t >= input_t {
                         quads.into_iter().for_each(|q| q.fill(Complex::default()));
                     } else if l == 1 {
-                        // The caller's frame, zero-padded to hi × wi.
+                        // The caller's frame, read in place or zero-padded to hi × wi.
                         let plane = x_ref.index_axis(Axis(0), t);
-                        let load = |r: usize, row: &mut [Complex]| {
-                            if r < h_in {
-                                let src = plane.row(r);
-                                match src.as_slice() {
-                                    Some(v) => row[..w_in].copy_from_slice(v),
-                                    None => row.iter_mut().zip(src.iter()).for_each(|(d, &v)| *d = v),
-                                }
-                                row[w_in..].fill(Complex::default());
-                            } else {
-                                row.fill(Complex::default());
+                        match plane.to_slice().filter(|_| (h_in, w_in) == (hi, wi)) {
+                            Some(f) => analysis_level_split(fp, hi, wi, RowSource::Frame(f), s, quads),
+                            None => {
+                                let load = |r: usize, row: &mut [Complex]| {
+                                    if r < h_in {
+                                        let src = plane.row(r);
+                                        match src.as_slice() {
+                                            Some(v) => row[..w_in].copy_from_slice(v),
+                                            None => row.iter_mut().zip(src.iter()).for_each(|(d, &v)| *d = v),
+                                        }
+                                        row[w_in..].fill(Complex::default());
+                                    } else {
+                                        row.fill(Complex::default());
+                                    }
+                                };
+                                analysis_level_split(fp, hi, wi, RowSource::Load(&load), s, quads);
                             }
-                        };
-                        analysis_level_split(fp, hi, wi, load, s, quads);
+                        }
                     } else {
                         let frame = &prev_ref[t * hi * wi..(t + 1) * hi * wi];
-                        let load = |r: usize, row: &mut [Complex]| row.copy_from_slice(&frame[r * wi..(r + 1) * wi]);
-                        analysis_level_split(fp, hi, wi, load, s, quads);
+                        analysis_level_split(fp, hi, wi, RowSource::Frame(frame), s, quads);
                     }
                 });
             // Pass 2: along t, in place over each quadrant's slots.
@@ -242,7 +250,7 @@ impl Transform for Wavelet3d {
                     true
                 },
             );
-            prev = next;
+            self.pool.give(std::mem::replace(&mut prev, next));
         }
     }
 
@@ -273,7 +281,7 @@ impl Transform for Wavelet3d {
                 let mut next = if l == 1 {
                     Vec::new()
                 } else {
-                    vec![Complex::default(); ti * hi * wi]
+                    self.pool.take(ti * hi * wi)
                 };
                 let extra_frames = if l == 1 { ti - t_out } else { 0 };
                 let mut extra = vec![Complex::default(); extra_frames * fh * fw];
@@ -290,9 +298,7 @@ impl Transform for Wavelet3d {
                             let (tb, k) = (slot / to, slot % to);
                             let quads: [&[Complex]; 4] =
                                 std::array::from_fn(|q| &srcs[q + 4 * tb][k * plane..(k + 1) * plane]);
-                            synthesis_level_merge(fp, hi, wi, quads, s, fh, |r, row| {
-                                dst[r * fw..(r + 1) * fw].copy_from_slice(&row[..fw])
-                            });
+                            synthesis_level_merge(fp, hi, wi, quads, s, dst, (fh, fw));
                         });
                     // Pass B: along t, in place; the padding frames are dropped.
                     along_slots(vec![(slots, fw, keep)], |buf, out, n, lanes, _| {
@@ -301,7 +307,7 @@ impl Transform for Wavelet3d {
                         true
                     });
                 }
-                approx = next;
+                self.pool.give(std::mem::replace(&mut approx, next));
             }
         });
     }

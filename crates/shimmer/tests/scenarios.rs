@@ -78,7 +78,10 @@ fn car_shadow_through_simulated_turbulence() {
         out.tracks.len(),
         out.timings
     );
-    // The bound.
+    // The bound. Measured: F1 0.870, PPV 1.000 (2 tracks). Without the region
+    // growing and the motion check (detect.grow_k = 5, track.motion_check = false, the paper's
+    // detector and tracker) 0.687: the car covers 16 % of the frame, too much for 𝔐 + 5σ,
+    // which then keeps only fragments of it, each a false track.
     assert!(r.f1 >= 0.8, "F1 {:.3} < 0.8", r.f1);
 }
 
@@ -101,5 +104,7 @@ fn airport_real_turbulence_reports_almost_nothing() {
         out.tracks.len()
     );
     // The bound: nothing moves, so at most 0.05 reported track boxes per frame.
+    // Measured: 0 tracks. Without the tracker's motion check 19 tracks, 2.0 boxes per frame:
+    // patches whose flow points one way for frames on end while they stay where they are.
     assert!(per_frame <= 0.05, "{per_frame:.3} track boxes per frame");
 }

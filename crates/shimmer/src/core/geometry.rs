@@ -91,6 +91,24 @@ pub struct Detection {
     pub area: usize,
     /// Detection strength; for the paper's detector, the peak magnitude over the threshold.
     pub score: f64,
+    /// How the region's pixels move, when the detector was given the flows to measure it
+    /// (see [`RegionFlow`]); `None` otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flow: Option<RegionFlow>,
+}
+
+/// The mean flows over a detected region's pixels, in pixels per frame, from its frame to the
+/// next: the two hypotheses a tracker can test. A moving object's region is carried by the
+/// optical flow (its centroid moves by [`RegionFlow::image`]); a static scene point that only
+/// looks like motion (turbulence, a flow error) stays with the scene, so its region moves with
+/// the camera (by [`RegionFlow::camera`]). Their difference is the region's mean compensated
+/// flow `V_c = V − M`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RegionFlow {
+    /// Mean optical flow `V` over the region `(x, y)`.
+    pub image: (f64, f64),
+    /// Mean camera-model flow `M` over the region `(x, y)`.
+    pub camera: (f64, f64),
 }
 
 /// The state of a track in one frame.

@@ -5,10 +5,20 @@ use ndarray::{Array2, ArrayView2, ArrayView3, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::regions::{mask_to_array, regions, Morphology};
+use super::regions::{hysteresis, mask_to_array, regions, Morphology};
 use super::threshold::{thresholds, FieldStats, Threshold};
 use super::{DetectParams, Error};
-use crate::core::{Detection, FlowVolume};
+use crate::core::{Complex, Detection, FlowVolume, RegionFlow};
+
+/// The optical flow `V` and the camera-model flow `M` of a volume, `T × H × W` each: given to
+/// the detector, each detection carries their means over its region ([`RegionFlow`]).
+#[derive(Debug, Clone, Copy)]
+pub struct MotionVolumes<'a> {
+    /// The optical flow `V`.
+    pub image: &'a FlowVolume,
+    /// The camera-model flow `M`.
+    pub camera: &'a FlowVolume,
+}
 
 /// The detections of a whole volume, with each field's threshold.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,23 +60,42 @@ impl Detector {
         Ok(thresholds(&stats, self.params.window, self.params.k))
     }
 
-    /// The cleaned mask of one field (`‖F‖ > T_i`, opened, closed), as booleans.
-    pub fn mask(&self, magnitude: ArrayView2<'_, f32>, threshold: &Threshold) -> Result<Array2<bool>, Error> {
-        Ok(mask_to_array(&self.morphology.mask(magnitude, threshold.value)?))
+    /// The lower threshold `𝔐_i + grow_k·σ_i` that regions grow into, when it lies below `T_i`.
+    fn grow_threshold(&self, threshold: &Threshold) -> Option<f64> {
+        (self.params.grow_k < self.params.k).then_some(threshold.mean + self.params.grow_k * threshold.std)
     }
 
-    /// The detections of one field `frame` given its threshold.
+    /// The cleaned mask (0/255) whose regions are the detections: `‖F‖ > T_i`, opened, closed;
+    /// with hysteresis, the cleaned mask of the lower threshold restricted to the regions that
+    /// hold a pixel of that one.
+    fn cleaned(&self, magnitude: ArrayView2<'_, f32>, threshold: &Threshold) -> Result<image::GrayImage, Error> {
+        let seeds = self.morphology.mask(magnitude, threshold.value)?;
+        match self.grow_threshold(threshold) {
+            None => Ok(seeds),
+            Some(low) => Ok(hysteresis(&self.morphology.mask(magnitude, low)?, &seeds)),
+        }
+    }
+
+    /// The cleaned mask of one field (`‖F‖ > T_i`, opened, closed, grown), as booleans.
+    pub fn mask(&self, magnitude: ArrayView2<'_, f32>, threshold: &Threshold) -> Result<Array2<bool>, Error> {
+        Ok(mask_to_array(&self.cleaned(magnitude, threshold)?))
+    }
+
+    /// The detections of one field `frame` given its threshold; with `motion` (that field's
+    /// optical flow and camera-model flow), each carries its [`RegionFlow`].
     pub fn detect_field(
         &self,
         frame: usize,
         magnitude: ArrayView2<'_, f32>,
         threshold: &Threshold,
+        motion: Option<(ArrayView2<'_, Complex>, ArrayView2<'_, Complex>)>,
     ) -> Result<Vec<Detection>, Error> {
-        let mask = self.morphology.mask(magnitude, threshold.value)?;
+        let mask = self.cleaned(magnitude, threshold)?;
         // T_i > 0 whenever the mask holds a pixel (magnitudes are ≥ 0 and one exceeds T_i);
         // the floor only guards the division.
         let t = threshold.value.max(f64::MIN_POSITIVE);
-        Ok(regions(&mask, magnitude)
+        let planes: Vec<ArrayView2<'_, Complex>> = motion.into_iter().flat_map(|(v, m)| [v, m]).collect();
+        Ok(regions(&mask, magnitude, &planes)
             .into_iter()
             .filter(|r| r.area >= self.params.min_area)
             .map(|r| Detection {
@@ -75,6 +104,10 @@ impl Detector {
                 bbox: r.bbox,
                 area: r.area,
                 score: f64::from(r.peak) / t,
+                flow: (r.means.len() == 2).then(|| RegionFlow {
+                    image: r.means[0],
+                    camera: r.means[1],
+                }),
             })
             .collect())
     }
@@ -87,7 +120,7 @@ impl Detector {
             .into_par_iter()
             .zip(th.par_iter())
             .enumerate()
-            .map(|(i, (plane, t))| self.detect_field(i, plane, t))
+            .map(|(i, (plane, t))| self.detect_field(i, plane, t, None))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(VolumeDetections {
             detections: per_field.into_iter().flatten().collect(),
@@ -98,6 +131,27 @@ impl Detector {
     /// Detections on the magnitude `|Vx + i·Vy|` of a flow volume (field `i` gives frame `i`),
     /// one field's magnitude at a time.
     pub fn detect_flows(&self, flows: &FlowVolume) -> Result<VolumeDetections, Error> {
+        self.detect_flows_with(flows, None)
+    }
+
+    /// [`Detector::detect_flows`], with each detection's [`RegionFlow`] measured on `motion`
+    /// (of the same shape as `flows`; a mismatch is [`Error::ShapeMismatch`]).
+    pub fn detect_flows_with(
+        &self,
+        flows: &FlowVolume,
+        motion: Option<MotionVolumes<'_>>,
+    ) -> Result<VolumeDetections, Error> {
+        if let Some(m) = motion {
+            for (name, v) in [("optical flow", m.image), ("camera flow", m.camera)] {
+                if v.dim() != flows.dim() {
+                    return Err(Error::ShapeMismatch {
+                        name,
+                        found: v.dim(),
+                        expected: flows.dim(),
+                    });
+                }
+            }
+        }
         let data = flows.as_complex();
         let magnitude = |i: usize| data.index_axis(Axis(0), i).mapv(|z| z.norm());
         let stats = (0..flows.len())
@@ -107,7 +161,10 @@ impl Detector {
         let th = thresholds(&stats, self.params.window, self.params.k);
         let per_field = (0..flows.len())
             .into_par_iter()
-            .map(|i| self.detect_field(i, magnitude(i).view(), &th[i]))
+            .map(|i| {
+                let planes = motion.map(|m| (m.image.plane(i), m.camera.plane(i)));
+                self.detect_field(i, magnitude(i).view(), &th[i], planes)
+            })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(VolumeDetections {
             detections: per_field.into_iter().flatten().collect(),
@@ -119,6 +176,16 @@ impl Detector {
 /// Detections on a flow volume with the given parameters ([`Detector::detect_flows`]).
 pub fn detect_volume(flows: &FlowVolume, params: &DetectParams) -> Result<VolumeDetections, Error> {
     Detector::new(params.clone())?.detect_flows(flows)
+}
+
+/// Detections on a flow volume, each with the mean optical and camera flows over its region
+/// ([`Detector::detect_flows_with`]).
+pub fn detect_volume_with(
+    flows: &FlowVolume,
+    motion: MotionVolumes<'_>,
+    params: &DetectParams,
+) -> Result<VolumeDetections, Error> {
+    Detector::new(params.clone())?.detect_flows_with(flows, Some(motion))
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
 use super::*;
-use crate::core::{BBox, Complex};
+use crate::core::{BBox, Complex, Detection};
 use ndarray::Array3;
 
 /// A deterministic generator (64-bit LCG) in [0, 1).
@@ -159,4 +159,135 @@ fn bad_input_is_an_error() {
     })
     .unwrap_err();
     assert!(e.to_string().starts_with("detection parameter k = NaN"));
+}
+
+/// One field with a large object: a 40 × 40 square (16 % of the 100 × 100 field) of magnitude
+/// 4 on a background of magnitude in [0, 0.5), and a 10 × 10 patch of magnitude 4.5 at its
+/// top-left corner (its fastest part).
+fn large_object() -> Array3<f32> {
+    let mut rng = Lcg(11);
+    Array3::from_shape_fn((1, 100, 100), |(_, r, c)| {
+        if (30..40).contains(&r) && (30..40).contains(&c) {
+            4.5
+        } else if (30..70).contains(&r) && (30..70).contains(&c) {
+            4.0
+        } else {
+            0.5 * rng.next()
+        }
+    })
+}
+
+#[test]
+fn hysteresis_recovers_objects_too_large_for_the_threshold() {
+    let vol = large_object();
+    let run = |grow_k| {
+        let p = DetectParams {
+            grow_k,
+            ..DetectParams::default()
+        };
+        Detector::new(p).unwrap().detect_magnitudes(vol.view()).unwrap()
+    };
+    // 16 % of the pixels at ≈ 4 give 𝔐 ≈ 0.86, σ ≈ 1.39: T ≈ 7.8 for k = 5, above the whole
+    // object, so k = 5 alone finds nothing (an object must cover < 1/26 of the field).
+    let paper = run(5.0);
+    assert!(paper.detections.is_empty(), "{:?}", paper.detections);
+    // With k = 2.5 for the seeds (T ≈ 4.3, only the 4.5 patch clears it) and growth down to
+    // grow_k = 1 (≈ 2.2): the fast patch alone, or the whole object.
+    let seeds = Detector::new(DetectParams {
+        k: 2.5,
+        grow_k: 2.5,
+        ..DetectParams::default()
+    })
+    .unwrap()
+    .detect_magnitudes(vol.view())
+    .unwrap();
+    assert_eq!(seeds.detections.len(), 1);
+    assert_eq!(seeds.detections[0].bbox, BBox::new(30.0, 30.0, 10.0, 10.0));
+    let grown = Detector::new(DetectParams {
+        k: 2.5,
+        grow_k: 1.0,
+        ..DetectParams::default()
+    })
+    .unwrap()
+    .detect_magnitudes(vol.view())
+    .unwrap();
+    assert_eq!(grown.detections.len(), 1);
+    let d = &grown.detections[0];
+    // The whole square (the radius-1 opening rounds off its 4 corners), centred on it; the
+    // score is still the seed's peak over T_i.
+    assert_eq!(d.bbox, BBox::new(30.0, 30.0, 40.0, 40.0));
+    assert_eq!(d.area, 1600 - 4);
+    assert!((d.centroid.0 - 50.0).abs() < 0.1 && (d.centroid.1 - 50.0).abs() < 0.1);
+    assert_eq!(d.score, seeds.detections[0].score);
+    // A region of the low mask without a seed is not kept: growing never adds detections.
+    let mut two = vol.clone();
+    for r in 80..90 {
+        for c in 80..90 {
+            two[[0, r, c]] = 3.0; // above the low threshold only
+        }
+    }
+    let p = DetectParams {
+        k: 2.5,
+        grow_k: 1.0,
+        ..DetectParams::default()
+    };
+    assert_eq!(
+        Detector::new(p)
+            .unwrap()
+            .detect_magnitudes(two.view())
+            .unwrap()
+            .detections
+            .len(),
+        1
+    );
+}
+
+#[test]
+fn detections_carry_their_region_flows() {
+    let mag = synthetic();
+    let flows = FlowVolume::from_complex(mag.mapv(|m| Complex::new(m, 0.0)));
+    // Optical flow: (x + 0.5, 1) px at column x, camera flow (0.25, −0.5) everywhere; a
+    // region's mean optical flow is then (its centroid's x, 1), exactly up to rounding.
+    let image = FlowVolume::from_complex(Array3::from_shape_fn((T, H, W), |(_, _, c)| {
+        Complex::new(c as f32 + 0.5, 1.0)
+    }));
+    let camera = FlowVolume::from_complex(Array3::from_elem((T, H, W), Complex::new(0.25, -0.5)));
+    let motion = MotionVolumes {
+        image: &image,
+        camera: &camera,
+    };
+    let with = detect_volume_with(&flows, motion, &DetectParams::default()).unwrap();
+    let without = detect_volume(&flows, &DetectParams::default()).unwrap();
+    assert_eq!(with.detections.len(), T);
+    for (a, b) in with.detections.iter().zip(&without.detections) {
+        assert_eq!(b.flow, None);
+        let f = a.flow.expect("measured");
+        // f64 sums of ≤ 100 values below 100: 1e-9 covers the rounding.
+        assert!((f.image.0 - a.centroid.0).abs() < 1e-9 && (f.image.1 - 1.0).abs() < 1e-9);
+        assert_eq!(f.camera, (0.25, -0.5));
+        assert_eq!(
+            Detection {
+                flow: None,
+                ..a.clone()
+            },
+            *b
+        );
+    }
+    let short = FlowVolume::zeros(T - 1, H, W);
+    let e = detect_volume_with(
+        &flows,
+        MotionVolumes {
+            image: &image,
+            camera: &short,
+        },
+        &DetectParams::default(),
+    )
+    .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "detection: the camera flow volume is ({}, {H}, {W}) (T, H, W), the detected flow ({T}, {H}, {W})",
+            T - 1
+        )
+    );
 }

@@ -11,9 +11,21 @@
 //!    `|·|` in place of the square under the root, a misprint for the standard deviation it
 //!    names: we use `σ² = Σ (‖F‖ − 𝔐)² / (N − 1)` over the `N` pooled pixels;
 //! 3. the mask `‖F‖ > T_i`, opened then closed with disk structuring elements ([`regions`]);
-//! 4. 8-connected components of at least [`DetectParams::min_area`] pixels, each a
+//! 4. hysteresis (ours, [`DetectParams::grow_k`]): each region of that mask is grown into the
+//!    connected pixels above the lower threshold `𝔐_i + grow_k·σ_i`, opened and closed alike.
+//!    The paper's threshold decides whether there is an object; it cannot decide its extent
+//!    for large objects, which inflate `σ_i` themselves: an object covering a fraction `p` of
+//!    the pooled pixels at one speed clears `𝔐 + 5σ` only if `p < 1/26` (4 %), so a car
+//!    filling 16 % of the frame shows only its fastest parts, in fragments, each one a false
+//!    track beside the true one;
+//! 5. 8-connected components of at least [`DetectParams::min_area`] pixels, each a
 //!    [`crate::core::Detection`] with its centroid, bounding box, area and score `max ‖F‖ / T_i` over the
 //!    region (> 1: how far the strongest pixel clears the threshold).
+//!
+//! Given the optical flow `V` and the camera flow `M` ([`MotionVolumes`]), each detection also
+//! carries their means over its region ([`crate::core::RegionFlow`]), which the tracker uses to
+//! tell objects (carried by `V`) from static scene points that only look like motion (carried
+//! by `M`).
 //!
 //! A detection made on field `i` (frame `i` to `i + 1`) belongs to frame `i`, in frame `i`'s
 //! coordinates. Fields are processed in parallel, each one sequentially, so results do not
@@ -25,7 +37,7 @@ pub mod threshold;
 
 use serde::{Deserialize, Serialize};
 
-pub use detector::{detect_volume, Detector, VolumeDetections};
+pub use detector::{detect_volume, detect_volume_with, Detector, MotionVolumes, VolumeDetections};
 pub use threshold::Threshold;
 
 /// The largest disk radius accepted for opening and closing, in pixels.
@@ -53,6 +65,12 @@ pub struct DetectParams {
     /// Smallest region kept, in pixels (after opening and closing). ≥ 1. Default 10 (ours:
     /// smaller regions are mostly residual turbulence).
     pub min_area: usize,
+    /// `k` of the lower threshold `𝔐_i + grow_k·σ_i` into which each region is grown
+    /// (hysteresis, see the module docs); `grow_k ≥ k` turns growing off (the paper's
+    /// detector). Finite, ≥ 0. Default 3 (ours, measured in `docs/choices.md`: large objects
+    /// come out whole, e.g. the car of DAVIS `car-shadow` in one region instead of up to six
+    /// fragments, while regions stay clear of the residual turbulence around them).
+    pub grow_k: f64,
 }
 
 impl Default for DetectParams {
@@ -63,6 +81,7 @@ impl Default for DetectParams {
             open_radius: 1,
             close_radius: 2,
             min_area: 10,
+            grow_k: 3.0,
         }
     }
 }
@@ -73,6 +92,9 @@ impl DetectParams {
         let bad = |name: &'static str, value: String, reason: String| Err(Error::InvalidParam { name, value, reason });
         if !(self.k.is_finite() && self.k >= 0.0) {
             return bad("k", self.k.to_string(), "must be a finite number ≥ 0".into());
+        }
+        if !(self.grow_k.is_finite() && self.grow_k >= 0.0) {
+            return bad("grow_k", self.grow_k.to_string(), "must be a finite number ≥ 0".into());
         }
         if self.window == 0 {
             return bad("window", "0".into(), "must be at least 1".into());
@@ -112,6 +134,16 @@ pub enum Error {
         row: usize,
         /// Column of the first such pixel.
         col: usize,
+    },
+    /// A flow volume given for the region flows whose shape differs from the detected volume's.
+    #[error("detection: the {name} volume is {found:?} (T, H, W), the detected flow {expected:?}")]
+    ShapeMismatch {
+        /// Which volume.
+        name: &'static str,
+        /// Its shape.
+        found: (usize, usize, usize),
+        /// The detected volume's shape.
+        expected: (usize, usize, usize),
     },
     /// A frame too large for the image-processing routines (2³² pixels or more, or a side of
     /// 2³² or more).

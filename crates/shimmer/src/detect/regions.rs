@@ -4,6 +4,10 @@
 //! bounding box, area and peak magnitude ("the centroid and bounding box of each region are
 //! computed in the mask").
 //!
+//! With hysteresis ([`hysteresis`]) the regions are the connected parts of a lower threshold's
+//! cleaned mask that hold a pixel of the paper's cleaned mask: the paper's threshold decides
+//! *whether* there is an object, the lower one *how far* it extends.
+//!
 //! Morphology and labelling are imageproc's (`grayscale_open`/`grayscale_close` with
 //! `Mask::disk`, exact on 0/255 masks; `connected_components`); pixels beyond the border are
 //! ignored by both (erosion treats them as foreground, dilation as background).
@@ -14,7 +18,7 @@ use imageproc::region_labelling::{connected_components, Connectivity};
 use ndarray::{Array2, ArrayView2};
 
 use super::Error;
-use crate::core::BBox;
+use crate::core::{BBox, Complex};
 
 /// A connected region of the cleaned mask.
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +31,9 @@ pub struct Region {
     pub bbox: BBox,
     /// The largest magnitude over the region's pixels.
     pub peak: f32,
+    /// The mean over the region's pixels of each plane passed to [`regions`] as `planes`,
+    /// `(re, im)`, in the order given.
+    pub means: Vec<(f64, f64)>,
 }
 
 /// Disk structuring elements, made once.
@@ -76,17 +83,47 @@ impl Morphology {
     }
 }
 
-/// The 8-connected regions of a 0/255 mask, in the raster order of their first pixel, with
-/// their peak magnitude read from `mag` (of the same size).
+/// Keeps the 8-connected regions of the 0/255 mask `low` that hold at least one pixel of the
+/// 0/255 mask `seeds` (hysteresis thresholding, as in Canny's edge detector: `low` is the
+/// cleaned mask of a lower threshold, `seeds` the cleaned mask of the detection threshold).
 ///
 /// # Panics
-/// If `mask` and `mag` differ in size.
-pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>) -> Vec<Region> {
+/// If the masks differ in size.
+pub fn hysteresis(low: &GrayImage, seeds: &GrayImage) -> GrayImage {
+    assert_eq!(low.dimensions(), seeds.dimensions(), "masks differ in size");
+    let labels = connected_components(low, Connectivity::Eight, Luma([0u8]));
+    let mut keep = vec![false; 1];
+    for (&l, &s) in labels.as_raw().iter().zip(seeds.as_raw()) {
+        let l = l as usize;
+        if l >= keep.len() {
+            keep.resize(l + 1, false);
+        }
+        keep[l] |= s != 0 && l != 0;
+    }
+    let kept = labels
+        .as_raw()
+        .iter()
+        .map(|&l| if keep[l as usize] { 255 } else { 0 })
+        .collect();
+    GrayImage::from_raw(low.width(), low.height(), kept).expect("same size as the input")
+}
+
+/// The 8-connected regions of a 0/255 mask, in the raster order of their first pixel, with
+/// their peak magnitude read from `mag` and the mean of each of `planes` (all of the same
+/// size).
+///
+/// # Panics
+/// If `mask`, `mag` and `planes` differ in size.
+pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>, planes: &[ArrayView2<'_, Complex>]) -> Vec<Region> {
     let (h, w) = mag.dim();
     assert_eq!(
         (mask.width() as usize, mask.height() as usize),
         (w, h),
         "mask and magnitudes differ in size"
+    );
+    assert!(
+        planes.iter().all(|p| p.dim() == (h, w)),
+        "mask and planes differ in size"
     );
     let labels = connected_components(mask, Connectivity::Eight, Luma([0u8]));
     struct Acc {
@@ -98,6 +135,7 @@ pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>) -> Vec<Region> {
         r0: usize,
         r1: usize,
         peak: f32,
+        sums: Vec<(f64, f64)>,
     }
     let mut acc: Vec<Acc> = Vec::new();
     // imageproc numbers labels 1, 2, … in raster order of first appearance.
@@ -117,6 +155,7 @@ pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>) -> Vec<Region> {
                     r0: r,
                     r1: r,
                     peak: f32::NEG_INFINITY,
+                    sums: vec![(0.0, 0.0); planes.len()],
                 });
             }
             let a = &mut acc[k];
@@ -128,6 +167,11 @@ pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>) -> Vec<Region> {
             a.r0 = a.r0.min(r);
             a.r1 = a.r1.max(r);
             a.peak = a.peak.max(mag[[r, c]]);
+            for (s, p) in a.sums.iter_mut().zip(planes) {
+                let z = p[[r, c]];
+                s.0 += f64::from(z.re);
+                s.1 += f64::from(z.im);
+            }
         }
     }
     acc.into_iter()
@@ -141,6 +185,11 @@ pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>) -> Vec<Region> {
                 (a.r1 - a.r0 + 1) as f64,
             ),
             peak: a.peak,
+            means: a
+                .sums
+                .iter()
+                .map(|&(x, y)| (x / a.area as f64, y / a.area as f64))
+                .collect(),
         })
         .collect()
 }
@@ -221,7 +270,7 @@ mod tests {
             "..###...##",
         ];
         let (mask, mag) = mask_of(&rows);
-        let got = regions(&mask, mag.view());
+        let got = regions(&mask, mag.view(), &[]);
         let want = naive_regions(&rows);
         assert_eq!(got.len(), want.len());
         for (g, (area, centroid, bbox)) in got.iter().zip(want) {
@@ -247,7 +296,7 @@ mod tests {
         mag[[6, 6]] = 0.0;
         mag[[15, 15]] = 5.0;
         let m = Morphology::new(1, 2).mask(mag.view(), 1.0).unwrap();
-        let regs = regions(&m, mag.view());
+        let regs = regions(&m, mag.view(), &[]);
         // Opening with the radius-1 disk (a plus) deletes the isolated pixel and the square's
         // four corners; closing with the radius-2 disk (a 13-pixel diamond) fills the hole but
         // not the corners, whose disk reaches past the dilated square: 49 − 4 pixels.
@@ -257,12 +306,12 @@ mod tests {
         assert_eq!(regs[0].centroid, (6.5, 6.5));
         // Radii 0: the raw mask, hole and speck included.
         let raw = Morphology::new(0, 0).mask(mag.view(), 1.0).unwrap();
-        let regs = regions(&raw, mag.view());
+        let regs = regions(&raw, mag.view(), &[]);
         assert_eq!(regs.iter().map(|r| r.area).collect::<Vec<_>>(), vec![48, 1]);
         assert!(mask_to_array(&raw)[[15, 15]]);
         // An empty field has no region (and does not trip the morphology).
         let empty = Array2::<f32>::zeros((0, 7));
         let m = Morphology::new(1, 2).mask(empty.view(), 0.0).unwrap();
-        assert!(regions(&m, empty.view()).is_empty());
+        assert!(regions(&m, empty.view(), &[]).is_empty());
     }
 }

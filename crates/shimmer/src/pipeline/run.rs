@@ -124,7 +124,11 @@ impl Pipeline {
 
         let t = Instant::now();
         let on = cartoon.as_ref().unwrap_or(&compensated);
-        let found = detect::detect_volume(on, &cfg.detect)?;
+        let motion = detect::MotionVolumes {
+            image: &flow,
+            camera: &camera,
+        };
+        let found = detect::detect_volume_with(on, motion, &cfg.detect)?;
         let peaks: Vec<f32> = (0..on.len())
             .map(|k| on.plane(k).iter().map(|z| z.norm()).fold(0.0, f32::max))
             .collect();

@@ -15,8 +15,20 @@
 //!   frames running; a tentative track that misses a frame is dropped. A confirmed track
 //!   survives up to [`TrackerParams::max_misses`] frames running without a match and is
 //!   ended at the next miss.
-//! - Only confirmed tracks are reported, from their first detection on (the tentative frames
-//!   included), each state with the matched detection's box. Identifiers are given in the
+//! - **Motion check** (ours, [`TrackerParams::motion_check`]): when the detections carry
+//!   their region's mean optical flow `V̄` and camera flow `M̄` ([`crate::core::RegionFlow`]),
+//!   a track is confirmed only once its movement is better explained by *carried by the
+//!   optical flow* than by *staying with the scene*. The centroid of a set of pixels carried
+//!   by a flow moves by the flow's mean over the set, so over the track's matched detections
+//!   `D = Σ Δc` (centroid displacements) is compared with `A = Σ V̄·g` (an object) and
+//!   `B = Σ M̄·g` (a static scene point: turbulence, a flow error, a shadow of the camera
+//!   model), `g` the frames between two matches. The track is confirmed when `|D − A| <
+//!   |D − B|` once the two predictions lie [`TrackerParams::motion_check_travel`] pixels
+//!   apart (`|A − B| = |Σ V̄_c·g|`); until then it is *pending*: followed like a confirmed
+//!   track, reported only if it passes. Real turbulence makes exactly these tracks: a patch
+//!   whose flow points one way for many frames while the patch stays where it is.
+//! - Only confirmed tracks are reported, from their first detection on (the tentative and
+//!   pending frames included), each state with the matched detection's box. Identifiers are given in the
 //!   order tracks are confirmed, from 1.
 //! - **Camera-aware prediction** (the paper's future work, [`TrackerParams::camera_aware`]):
 //!   the camera's displacement of the track's position, from a [`CameraMotion`], is added to
@@ -94,6 +106,16 @@ pub struct TrackerParams {
     /// (states with `matched = false`, the last box moved to the predicted position).
     /// Default false: only matched frames are reported.
     pub report_coasting: bool,
+    /// The motion check of the module docs: confirm a track only once its detections move
+    /// with their optical flow rather than with the scene. Tracks whose detections carry no
+    /// [`crate::core::RegionFlow`] are confirmed on `min_hits` alone. Default true (ours:
+    /// it removes the tracks real turbulence makes on still scenes, see `docs/choices.md`).
+    pub motion_check: bool,
+    /// How far apart, in pixels, the two hypotheses of the motion check must predict the
+    /// track's displacement (`|Σ V̄_c·g|`) before the check decides. Finite, ≥ 0. Default
+    /// 4 px (ours: twice the centroid noise `measurement_noise`, so that the jitter of a
+    /// thresholded blob cannot decide alone).
+    pub motion_check_travel: f64,
 }
 
 impl Default for TrackerParams {
@@ -111,6 +133,8 @@ impl Default for TrackerParams {
             initial_acceleration_std: 1.0,
             camera_aware: false,
             report_coasting: false,
+            motion_check: true,
+            motion_check_travel: 4.0,
         }
     }
 }
@@ -135,6 +159,7 @@ impl TrackerParams {
             ("position_noise", self.position_noise),
             ("velocity_noise", self.velocity_noise),
             ("acceleration_noise", self.acceleration_noise),
+            ("motion_check_travel", self.motion_check_travel),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {

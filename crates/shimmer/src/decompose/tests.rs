@@ -239,31 +239,90 @@ fn bad_input_is_a_named_error() {
     }
 }
 
-/// Issue 6: curvelet3d on the same moving-blob-plus-oscillation volume as the wavelet test
-/// above meets the same ≥ 90 % separation bounds. (It does not yet separate *at least as well*
-/// as wavelet3d on this volume: 0.976 / 0.956 against 0.989 / 0.977, recorded in issue 6;
-/// on the simulated sequences of `tests/pipeline.rs` its cartoon is far better for detection.)
-#[test]
-fn curvelet3d_separates_the_moving_blob_from_oscillations() {
-    use super::curvelet::Curvelet3dParams;
-    let shape = (32, 64, 64);
+/// `(blob in u, oscillations in v)` of Algorithm 2 (default parameters) with `kind` on
+/// [`blob_and_oscillations`] of `shape`, measured as in the wavelet test above.
+fn separation(kind: &TransformKind, shape: (usize, usize, usize)) -> (f64, f64) {
     let (blob, osc) = blob_and_oscillations(shape);
-    let score = |kind: TransformKind| {
-        let plan = plan(&kind, shape).unwrap();
-        let f = FlowVolume::from_complex(&blob + &osc);
-        let d = decompose(f, plan.as_ref(), &DecomposeParams::default(), &NoProgress).unwrap();
-        let in_u = 1.0 - energy(&(d.cartoon.as_complex() - &blob)) / energy(&blob);
-        let in_v = 1.0 - energy(&(d.texture.as_complex() - &osc)) / energy(&osc);
-        eprintln!("{}: blob in u {in_u:.4}, oscillations in v {in_v:.4}", plan.name());
-        (in_u, in_v)
-    };
-    // 3 scales: CurveLab's default leaves none for a 32-frame axis (see pipeline::DecomposeConfig).
-    let (cu, cv) = score(TransformKind::Curvelet3d(Curvelet3dParams {
-        nbscales: Some(3),
-        ..Default::default()
-    }));
-    assert!(cu >= 0.9, "only {cu:.3} of the blob in u");
-    assert!(cv >= 0.9, "only {cv:.3} of the oscillations in v");
+    let plan = plan(kind, shape).unwrap();
+    let f = FlowVolume::from_complex(&blob + &osc);
+    let d = decompose(f, plan.as_ref(), &DecomposeParams::default(), &NoProgress).unwrap();
+    let in_u = 1.0 - energy(&(d.cartoon.as_complex() - &blob)) / energy(&blob);
+    let in_v = 1.0 - energy(&(d.texture.as_complex() - &osc)) / energy(&osc);
+    eprintln!(
+        "{shape:?} {}: blob in u {in_u:.4}, oscillations in v {in_v:.4}",
+        plan.name()
+    );
+    (in_u, in_v)
+}
+
+/// Issue 6: curvelet3d separates the moving blob from the oscillations at least as well as
+/// wavelet3d, on the volumes of the wavelet test above, when both frames' coarsest bands cut
+/// at the same frequency.
+///
+/// Why that condition: with λ = μ = 1 the thresholds (2, on data of unit range) exceed nearly
+/// every coefficient outside the coarsest band here (all curvelet ones, at most 0.58; db6's
+/// at most 0.74 on 32×64×64, a few of its coarsest details reach 3.2 on 88³), so `u` is about
+/// the coarsest band's low-pass of `f` and `v` the rest, and the two fractions measure how
+/// much of the blob that low-pass keeps (the oscillations, at the
+/// temporal Nyquist frequency, lie outside every coarsest band). What the blob loses lies at
+/// high temporal frequencies (its jump back at the periodic wrap from the last frame to the
+/// first); its spatial spectrum is inside every band. The coarsest band of `J` wavelet levels
+/// is the half band `J` times over, cut-off `N/2^(J+1)` on an `N`-sample axis; that of `L`
+/// curvelet scales is flat up to `M_0 = N/3 · 2^−(L−1)` and 0 from `2M_0` (CurveLab's
+/// `fdct3d`), centred on `N/2^L`: the same cut-off for `L = J + 1`.
+///
+/// - 88³: db6 takes its default 3 levels and CurveLab's default is 4 scales, so the default
+///   plans match: curvelet3d 0.9811 / 0.9817 against wavelet3d 0.9778 / 0.9795.
+/// - 32×64×64: db6 fits 1 level only on 32 frames, while CurveLab's default keeps 3 scales
+///   (`⌊log2 32⌋ − 2`), which low-passes twice as hard: 0.9758 / 0.9565 against
+///   0.9887 / 0.9775 (still ≥ 90 %, asserted). At wavelet3d's cut-off (2 scales, which need
+///   curvelets at the finest scale) curvelet3d separates better: 0.9901 / 0.9827. The pipeline
+///   does not take 2 scales: on the scenes of `tests/pipeline.rs` they lower F1 from
+///   0.93 / 0.88 to 0.70 / 0.64 (wavelet3d: 0.68 / 0.56), since real turbulence is not at the
+///   Nyquist frequency and a wider temporal low-pass keeps more of it.
+///
+/// All figures are deterministic (fixed volumes, no randomness in the transforms), so the
+/// comparisons are exact, with no tolerance.
+#[test]
+fn curvelet3d_separates_at_least_as_well_as_wavelet3d() {
+    use super::curvelet::{Curvelet3d, Curvelet3dParams, Finest};
+    for shape in [(32, 64, 64), (88, 88, 88)] {
+        let wavelet = TransformKind::Wavelet3d(Wavelet3dParams::default());
+        let levels = Wavelet3d::new(shape, &Wavelet3dParams::default()).unwrap().levels();
+        let (wu, wv) = separation(&wavelet, shape);
+        // The curvelet plan with the wavelet plan's cut-off; 2 scales need curvelets at the
+        // finest scale, more keep CurveLab's wavelets.
+        let nbscales = levels + 1;
+        let matched = Curvelet3dParams {
+            nbscales: Some(nbscales),
+            finest: if nbscales == 2 {
+                Finest::Curvelets
+            } else {
+                Finest::Wavelets
+            },
+            ..Default::default()
+        };
+        let (cu, cv) = separation(&TransformKind::Curvelet3d(matched.clone()), shape);
+        assert!(
+            cu >= wu,
+            "{shape:?}: blob in u {cu:.4} with curvelet3d, {wu:.4} with wavelet3d"
+        );
+        assert!(
+            cv >= wv,
+            "{shape:?}: oscillations in v {cv:.4} with curvelet3d, {wv:.4} with wavelet3d"
+        );
+        let default = Curvelet3d::new(shape, &Curvelet3dParams::default()).unwrap();
+        if default.params() == &matched {
+            // 88³: the default plans themselves.
+            assert_eq!((levels, nbscales), (3, 4), "{shape:?}");
+            continue;
+        }
+        // 32×64×64: the default curvelet plan meets the wavelet test's bounds.
+        assert_eq!((levels, default.params().nbscales), (1, Some(3)), "{shape:?}");
+        let (du, dv) = separation(&TransformKind::Curvelet3d(Curvelet3dParams::default()), shape);
+        assert!(du >= 0.9, "{shape:?}: only {du:.3} of the blob in u");
+        assert!(dv >= 0.9, "{shape:?}: only {dv:.3} of the oscillations in v");
+    }
 }
 
 /// `decompose_volume` is `decompose` on sizes the plan takes as they are, and on sizes it

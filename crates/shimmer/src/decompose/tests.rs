@@ -263,10 +263,10 @@ fn separation(kind: &TransformKind, shape: (usize, usize, usize)) -> (f64, f64) 
 /// every coefficient outside the coarsest band here (all curvelet ones, at most 0.58; db6's
 /// at most 0.74 on 32×64×64, a few of its coarsest details reach 3.2 on 88³), so `u` is about
 /// the coarsest band's low-pass of `f` and `v` the rest, and the two fractions measure how
-/// much of the blob that low-pass keeps (the oscillations, at the
-/// temporal Nyquist frequency, lie outside every coarsest band). What the blob loses lies at
-/// high temporal frequencies (its jump back at the periodic wrap from the last frame to the
-/// first); its spatial spectrum is inside every band. The coarsest band of `J` wavelet levels
+/// much of the blob that low-pass keeps (the oscillations, at the temporal Nyquist frequency,
+/// lie outside every coarsest band). What the blob loses lies at high temporal frequencies
+/// (mostly its jump back at the periodic wrap from the last frame to the first); its spatial
+/// spectrum (σ = 7 px) lies almost wholly inside every coarsest band here. The coarsest band of `J` wavelet levels
 /// is the half band `J` times over, cut-off `N/2^(J+1)` on an `N`-sample axis; that of `L`
 /// curvelet scales is flat up to `M_0 = N/3 · 2^−(L−1)` and 0 from `2M_0` (CurveLab's
 /// `fdct3d`), centred on `N/2^L`: the same cut-off for `L = J + 1`.

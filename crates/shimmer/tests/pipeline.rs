@@ -40,13 +40,10 @@ fn default_pipeline_finds_the_object_and_decomposition_matters() {
         let with = f1(TransformChoice::Curvelet3d, seed);
         let without = f1(TransformChoice::None, seed);
         eprintln!("seed {seed}: F1 {with:.3} with curvelet3d, {without:.3} without decomposition");
-        // The issue's bound for the default pipeline, on the scene of `shimmer demo` (seed 1).
-        // Seed 2 scores 0.889 (the object is missed in a few frames where the camera jerks);
-        // it is held to the comparison below only, and the figure is recorded in the issue.
-        if seed == 1 {
-            assert!(with >= 0.9, "seed {seed}: F1 {with:.3} < 0.9");
-        }
-        // "Measurably worse": at least 0.2 lower (measured: 0.96 vs 0.00 and 0.89 vs 0.38).
+        // The issue's bound for the default pipeline, on both seeds (seed 1 is the scene of
+        // `shimmer demo`). Measured: 0.960 and 0.947.
+        assert!(with >= 0.9, "seed {seed}: F1 {with:.3} < 0.9");
+        // "Measurably worse": at least 0.2 lower (measured: 0.960 vs 0.000 and 0.947 vs 0.227).
         assert!(
             without <= with - 0.2,
             "seed {seed}: F1 without decomposition {without:.3} vs {with:.3}"

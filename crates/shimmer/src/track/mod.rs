@@ -17,18 +17,22 @@
 //!   ended at the next miss.
 //! - **Motion check** (ours, [`TrackerParams::motion_check`]): when the detections carry
 //!   their region's mean optical flow `V̄` and camera flow `M̄` ([`crate::core::RegionFlow`]),
-//!   a track is confirmed only once its movement is better explained by *carried by the
-//!   optical flow* than by *staying with the scene*. The centroid of a set of pixels carried
+//!   a track is reported only if its movement is explained by *carried by the optical flow*
+//!   rather than by *staying with the scene*. The centroid of a set of pixels carried
 //!   by a flow moves by the flow's mean over the set, so over the track's matched detections
 //!   `D = Σ Δc` (centroid displacements) is compared with `A = Σ V̄·g` (an object) and
 //!   `B = Σ M̄·g` (a static scene point: turbulence, a flow error, a shadow of the camera
-//!   model), `g` the frames between two matches. The track is confirmed when `|D − A| <
-//!   |D − B|` once the two predictions lie [`TrackerParams::motion_check_travel`] pixels
-//!   apart (`|A − B| = |Σ V̄_c·g|`); until then it is *pending*: followed like a confirmed
-//!   track, reported only if it passes. Real turbulence makes exactly these tracks: a patch
-//!   whose flow points one way for many frames while the patch stays where it is.
-//! - Only confirmed tracks are reported, from their first detection on (the tentative and
-//!   pending frames included), each state with the matched detection's box. Identifiers are given in the
+//!   model), `g` the frames between two matches. A confirmed track is reported when, over its
+//!   whole life (decided when it ends, so that a long false track cannot pass on a lucky
+//!   prefix): the two predictions lie [`TrackerParams::motion_check_travel`] pixels apart
+//!   (`|A − B| = |Σ V̄_c·g|`); `D − B` projects on `A − B` at least a fifth of the way (it
+//!   moved the way its relative flow points; a fifth, because a temporally smoothed cartoon
+//!   makes regions lag behind their object); and `|A − B| ≥ ¾ Σ |V̄_c|·g` (the relative motion
+//!   keeps one direction). Real turbulence makes exactly the tracks this drops: patches whose
+//!   flow points one way, or flips, while they stay where they are. Identifiers are renumbered
+//!   without the gaps of the dropped tracks.
+//! - Only confirmed tracks are reported, from their first detection on (the tentative frames
+//!   included), each state with the matched detection's box. Identifiers are given in the
 //!   order tracks are confirmed, from 1.
 //! - **Camera-aware prediction** (the paper's future work, [`TrackerParams::camera_aware`]):
 //!   the camera's displacement of the track's position, from a [`CameraMotion`], is added to
@@ -106,9 +110,9 @@ pub struct TrackerParams {
     /// (states with `matched = false`, the last box moved to the predicted position).
     /// Default false: only matched frames are reported.
     pub report_coasting: bool,
-    /// The motion check of the module docs: confirm a track only once its detections move
-    /// with their optical flow rather than with the scene. Tracks whose detections carry no
-    /// [`crate::core::RegionFlow`] are confirmed on `min_hits` alone. Default true (ours:
+    /// The motion check of the module docs: report a confirmed track only if its detections
+    /// moved with their optical flow rather than with the scene. Tracks whose detections carry
+    /// no [`crate::core::RegionFlow`] are reported on `min_hits` alone. Default true (ours:
     /// it removes the tracks real turbulence makes on still scenes, see `docs/choices.md`).
     pub motion_check: bool,
     /// How far apart, in pixels, the two hypotheses of the motion check must predict the

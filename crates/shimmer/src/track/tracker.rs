@@ -81,10 +81,10 @@ impl MotionEvidence {
         let apart2 = ab.0 * ab.0 + ab.1 * ab.1;
         let apart = apart2.sqrt();
         apart >= travel
-            // Closer to the object's prediction than to the scene's along the axis.
-            && db.0 * ab.0 + db.1 * ab.1 >= 0.5 * apart2
-            // A consistent direction: the net relative motion is at least half its path.
-            && apart >= 0.5 * self.path
+            // Moved the way the relative flow points, at least a fifth of the way.
+            && db.0 * ab.0 + db.1 * ab.1 >= 0.2 * apart2
+            // A consistent direction: the net relative motion is at least ¾ of its path.
+            && apart >= 0.75 * self.path
     }
 }
 

@@ -116,6 +116,43 @@ fn print_config_round_trips_and_unknown_keys_are_named() {
 }
 
 #[test]
+fn partial_configs_and_short_clips_work() {
+    // A config file that sets a few keys of a section keeps the defaults of the rest, and a
+    // clip of 8 frames (7 fields, too short for 3-scale 3-D curvelets) runs with the default
+    // decomposition (2 scales, then per-field curvelets below 6 fields; docs/choices.md).
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    simulate_tiny(&sim);
+    let cfg = dir.path().join("partial.toml");
+    std::fs::write(
+        &cfg,
+        "[camera.smoothing]\ntruncate = 2.5\n\n[decompose.curvelet3d]\nnbdstz_coarse = 8\n",
+    )
+    .unwrap();
+    let frames = sim.join("frames");
+    for (range, name) in [("0:8", "r8"), ("0:5", "r5")] {
+        let run = dir.path().join(name);
+        let out = shimmer(&[
+            "detect",
+            frames.to_str().unwrap(),
+            "--frames",
+            range,
+            "--out",
+            run.to_str().unwrap(),
+            "--config",
+            cfg.to_str().unwrap(),
+            "-q",
+        ]);
+        assert!(
+            out.status.success(),
+            "{range}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(run.join("tracks.txt").is_file());
+    }
+}
+
+#[test]
 fn detect_bad_inputs_exit_2_before_writing() {
     let dir = tempfile::tempdir().unwrap();
     let sim = dir.path().join("sim");

@@ -47,7 +47,7 @@ const CHUNK: usize = 1 << 14;
 
 /// Parameters of Algorithm 2.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct DecomposeParams {
     /// `λ`, the cartoon's weight: the `u` step thresholds at `2λ` (on data normalised to a
     /// unit range). `> 0`. Default 1 (the paper, Section 3.2, and Gilles et al. 2018).

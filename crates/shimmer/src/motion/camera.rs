@@ -45,7 +45,7 @@ impl CameraModel {
 
 /// Parameters of the camera-motion stage.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct CameraParams {
     /// The model. Default [`CameraModel::Gaussian`] (the paper's choice, Section 2.3).
     pub model: CameraModel,

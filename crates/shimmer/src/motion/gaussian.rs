@@ -21,7 +21,7 @@ use crate::core::{Complex, Flow};
 
 /// Parameters of the Gaussian low-pass.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct GaussianParams {
     /// The standard deviation as a fraction of the frame's side: `σ_rows = round(rows ·
     /// fraction)`, `σ_cols = round(cols · fraction)` pixels. `(0, 1]`. Default 1/7 (the paper,

@@ -26,7 +26,7 @@ use crate::core::FlowVolume;
 
 /// Parameters of Algorithm 3.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct OutlierParams {
     /// `κ`, the threshold in standard deviations, `> 0`. Default 5 (the paper, Section 3.2).
     pub kappa: f64,

@@ -1,5 +1,6 @@
 use serde::{Deserialize, Serialize};
 
+use crate::decompose::curvelet::Finest;
 use crate::decompose::{
     Curvelet2dParams, Curvelet3dParams, DecomposeParams, TransformKind, Wavelet2d1dParams, Wavelet3dParams,
 };
@@ -52,14 +53,26 @@ impl DecomposeConfig {
     /// When `curvelet3d.nbscales` is not set, CurveLab's default `⌊log2 min(T, H, W)⌋ − 2`
     /// leaves no curvelet scale for clips of fewer than 33 frames (32 fields); shimmer then
     /// uses 3 scales (which need at least 12 samples on every axis), so that the default
-    /// pipeline runs on short clips too.
+    /// pipeline runs on short clips too. Shorter still, 6 to 11 fields take 2 scales with
+    /// curvelets at the finest (the only 2-scale frame with a curvelet scale), and fewer than
+    /// 6 fields, too few for any 3-D curvelet frame, the 2-D transform of each field
+    /// (`curvelet2d` with its parameters).
     pub fn kind_for(&self, (t, h, w): (usize, usize, usize)) -> Option<TransformKind> {
         match (self.transform, self.curvelet3d.nbscales) {
             (TransformChoice::Curvelet3d, None) => {
                 let shortest = t.min(h).min(w).max(1);
-                let default = (shortest.ilog2() as usize).saturating_sub(2);
+                let default = (shortest.ilog2() as usize).saturating_sub(2).max(3);
+                // n scales need 3·2^(n − 1) samples on every axis.
+                let fits = |n: usize| shortest >= 3 << (n - 1);
                 let mut p = self.curvelet3d.clone();
-                p.nbscales = Some(default.max(3));
+                if fits(default) {
+                    p.nbscales = Some(default);
+                } else if fits(2) {
+                    p.nbscales = Some(2);
+                    p.finest = Finest::Curvelets;
+                } else {
+                    return Some(TransformKind::Curvelet2d(self.curvelet2d.clone()));
+                }
                 Some(TransformKind::Curvelet3d(p))
             }
             _ => self.kind(),
@@ -98,4 +111,56 @@ pub struct PipelineConfig {
     pub detect: DetectParams,
     /// Tracking (stage 6).
     pub track: TrackerParams,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decompose::plan;
+
+    #[test]
+    fn the_default_decomposition_plans_for_short_clips_too() {
+        let cfg = DecomposeConfig::default();
+        let scales = |shape| match cfg.kind_for(shape) {
+            Some(TransformKind::Curvelet3d(p)) => Some((p.nbscales.unwrap(), p.finest)),
+            _ => None,
+        };
+        // CurveLab's default from 33 fields on, at least 3 scales from 12, 2 from 6 (with
+        // curvelets at the finest scale), per-field curvelets below.
+        assert_eq!(scales((99, 512, 512)), Some((4, Finest::Wavelets)));
+        assert_eq!(scales((39, 160, 160)), Some((3, Finest::Wavelets)));
+        assert_eq!(scales((12, 160, 160)), Some((3, Finest::Wavelets)));
+        assert_eq!(scales((9, 480, 512)), Some((2, Finest::Curvelets)));
+        assert_eq!(scales((6, 64, 64)), Some((2, Finest::Curvelets)));
+        assert!(matches!(cfg.kind_for((5, 64, 64)), Some(TransformKind::Curvelet2d(_))));
+        // Each of them plans.
+        for shape in [(39, 160, 160), (12, 40, 40), (9, 48, 52), (6, 24, 24), (2, 64, 64)] {
+            let kind = cfg.kind_for(shape).unwrap();
+            assert!(plan(&kind, shape).is_ok(), "{shape:?}: {kind:?}");
+        }
+        // An explicit number of scales is taken as given.
+        let mut fixed = cfg.clone();
+        fixed.curvelet3d.nbscales = Some(3);
+        assert!(matches!(fixed.kind_for((9, 64, 64)), Some(TransformKind::Curvelet3d(p)) if p.nbscales == Some(3)));
+    }
+
+    #[test]
+    fn partial_sections_take_the_defaults() {
+        // A config file may give any subset of a section's keys; unknown keys are errors.
+        let cfg: PipelineConfig =
+            from_json(r#"{"decompose": {"curvelet3d": {"nbscales": 2}}, "camera": {"fence": 2.0}}"#);
+        assert_eq!(cfg.decompose.curvelet3d.nbscales, Some(2));
+        assert_eq!(
+            cfg.decompose.curvelet3d.nbdstz_coarse,
+            Curvelet3dParams::default().nbdstz_coarse
+        );
+        assert_eq!(cfg.camera.fence, 2.0);
+        assert_eq!(cfg.camera.smoothing, CameraParams::default().smoothing);
+        let e = serde_json::from_str::<PipelineConfig>(r#"{"decompose": {"wavelet3d": {"level": 2}}}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown field `level`"), "{e}");
+    }
+
+    fn from_json(json: &str) -> PipelineConfig {
+        serde_json::from_str(json).unwrap()
+    }
 }

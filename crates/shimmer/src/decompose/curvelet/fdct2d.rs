@@ -16,6 +16,7 @@ const NAME: &str = "curvelet2d";
 
 /// Parameters of [`Curvelet2d`]; the defaults are CurveLab's `fdct_wrapping`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Curvelet2dParams {
     /// `nbscales`: number of scales, the coarsest included. `None` takes CurveLab's default
     /// `⌈log2(min(H, W)) − 3⌉`. Valid: at least 3 with wavelets at the finest scale (2 with

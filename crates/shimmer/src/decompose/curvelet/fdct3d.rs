@@ -15,6 +15,7 @@ const NAME: &str = "curvelet3d";
 
 /// Parameters of [`Curvelet3d`]; the defaults are CurveLab's `fdct3d`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Curvelet3dParams {
     /// `nbscales`: number of scales, the coarsest included. `None` takes CurveLab's default
     /// `⌊log2(min(T, H, W))⌋ − 2`. Valid: at least 3 with wavelets at the finest scale (2 with

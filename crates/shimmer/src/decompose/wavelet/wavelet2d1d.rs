@@ -33,6 +33,7 @@ use crate::decompose::{Band, Coefficients, Transform};
 
 /// Parameters of [`Wavelet2d1d`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Wavelet2d1dParams {
     /// The wavelet, for both space and time. Default `db6` (the authors' choice).
     pub wavelet: Wavelet,

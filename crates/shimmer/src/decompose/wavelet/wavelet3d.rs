@@ -29,6 +29,7 @@ use crate::decompose::{Band, Coefficients, Transform};
 
 /// Parameters of [`Wavelet3d`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Wavelet3dParams {
     /// The wavelet. Default `db6`, the authors' choice (issue 5).
     pub wavelet: Wavelet,

@@ -78,7 +78,8 @@ fn car_shadow_through_simulated_turbulence() {
         out.tracks.len(),
         out.timings
     );
-    // The bound. Measured: F1 0.870, PPV 1.000 (2 tracks). Without the region
+    // The bound. Measured: F1 0.870, PPV 1.000 (2 tracks); with turbulence seeds 1, 2,
+    // 3 instead of 7: 0.931, 0.960, 0.885, so seed 7 is no lucky draw. Without the region
     // growing and the motion check (detect.grow_k = 5, track.motion_check = false, the paper's
     // detector and tracker) 0.687: the car covers 16 % of the frame, too much for 𝔐 + 5σ,
     // which then keeps only fragments of it, each a false track.

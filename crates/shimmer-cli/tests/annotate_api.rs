@@ -3,11 +3,15 @@
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use shimmer::io::mot::parse_mot;
+
+#[path = "../../shimmer/tests/common/mod.rs"]
+mod common;
+use common::data;
 
 /// A running `shimmer annotate`; killed if a test fails before stopping it.
 struct Server {
@@ -149,16 +153,6 @@ fn write_frames(dir: &Path, n: usize, h: usize, w: usize) {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-fn data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} is absent", p.display());
-        None
-    }
 }
 
 #[test]

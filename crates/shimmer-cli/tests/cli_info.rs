@@ -1,21 +1,15 @@
 //! `shimmer info` and the shared input handling, run as a user runs them: the real binary,
 //! its exit code and its one-line errors.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
+
+#[path = "../../shimmer/tests/common/mod.rs"]
+mod common;
+use common::data;
 
 fn shimmer(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_shimmer")).args(args).output().unwrap()
-}
-
-fn data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} is absent", p.display());
-        None
-    }
 }
 
 /// Asserts a bad-input failure: exit code 2 and one error line naming `name` and `what`.

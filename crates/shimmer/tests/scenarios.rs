@@ -3,7 +3,7 @@
 //! They are `#[ignore]`d in the ordinary debug suite, where the full-size clips take
 //! minutes; each skips with a message when `../shared/data` is absent.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use shimmer::core::{BBox, NoProgress};
 use shimmer::io::mot::{track_rows, MotRow};
@@ -12,15 +12,8 @@ use shimmer::metrics::{evaluate, MotParams};
 use shimmer::pipeline::{Pipeline, PipelineConfig};
 use shimmer::simulate::{degrade, TurbulenceParams};
 
-fn data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} is absent", p.display());
-        None
-    }
-}
+mod common;
+use common::data;
 
 /// Ground truth from DAVIS masks: the box of each frame's foreground pixels, id 1.
 fn mask_boxes(dir: &Path) -> Vec<MotRow> {

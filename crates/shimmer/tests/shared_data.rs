@@ -7,15 +7,8 @@ use shimmer::io::flo::read_flo;
 use shimmer::io::mot::{format_mot, read_mot};
 use shimmer::io::{read_image, ReadOptions, Sequence};
 
-fn data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} is absent", p.display());
-        None
-    }
-}
+mod common;
+use common::data;
 
 fn files_with(dir: &Path, exts: &[&str], out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {

@@ -148,7 +148,8 @@ mod tests {
     fn partial_sections_take_the_defaults() {
         // A config file may give any subset of a section's keys; unknown keys are errors.
         let cfg: PipelineConfig =
-            from_json(r#"{"decompose": {"curvelet3d": {"nbscales": 2}}, "camera": {"fence": 2.0}}"#);
+            serde_json::from_str(r#"{"decompose": {"curvelet3d": {"nbscales": 2}}, "camera": {"fence": 2.0}}"#)
+                .unwrap();
         assert_eq!(cfg.decompose.curvelet3d.nbscales, Some(2));
         assert_eq!(
             cfg.decompose.curvelet3d.nbdstz_coarse,
@@ -158,9 +159,5 @@ mod tests {
         assert_eq!(cfg.camera.smoothing, CameraParams::default().smoothing);
         let e = serde_json::from_str::<PipelineConfig>(r#"{"decompose": {"wavelet3d": {"level": 2}}}"#).unwrap_err();
         assert!(e.to_string().contains("unknown field `level`"), "{e}");
-    }
-
-    fn from_json(json: &str) -> PipelineConfig {
-        serde_json::from_str(json).unwrap()
     }
 }

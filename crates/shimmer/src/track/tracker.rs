@@ -54,7 +54,8 @@ impl MotionEvidence {
     /// check for this track.
     fn add(&mut self, d: &Detection) {
         let (frame, c, flow) = self.last;
-        let flow = flow.zip(d.flow).map(|(f, _)| {
+        let measured = flow.filter(|_| d.flow.is_some());
+        if let Some(f) = measured {
             let g = (d.frame - frame) as f64;
             self.moved.0 += d.centroid.0 - c.0;
             self.moved.1 += d.centroid.1 - c.1;
@@ -63,9 +64,8 @@ impl MotionEvidence {
             self.scene.0 += f.camera.0 * g;
             self.scene.1 += f.camera.1 * g;
             self.path += (f.image.0 - f.camera.0).hypot(f.image.1 - f.camera.1) * g;
-            d.flow.expect("zipped")
-        });
-        self.last = (d.frame, d.centroid, flow);
+        }
+        self.last = (d.frame, d.centroid, measured.and(d.flow));
     }
 
     /// Whether the track is reported: the check does not apply, or it decides for an object

@@ -128,10 +128,36 @@ pub fn markdown(t: &Table) -> String {
     s
 }
 
+/// The whole comparison of `frames` written into `dir` ([`compare_frames`], then the first
+/// variant's figures, `run.json` from `record`, and `report.html` titled `title`); returns
+/// the table's rows.
+pub fn compare_and_report(
+    ctx: &Context,
+    dir: &Path,
+    frames: &[Image],
+    base: &PipelineConfig,
+    truth: &MotFile,
+    mut record: RunRecord,
+    title: &str,
+) -> anyhow::Result<Vec<CompareRow>> {
+    let (rows, shown) = compare_frames(ctx, dir, frames, base, truth, &mut record)?;
+    record.results.insert("tracks".into(), shown.tracks.len().into());
+    record
+        .results
+        .insert("detections".into(), shown.detections.len().into());
+    record
+        .results
+        .insert("outliers".into(), serde_json::to_value(&shown.outliers)?);
+    let figures = crate::figures::write_figures(dir, frames, &shown, Some(&truth.rows))?;
+    record.write(&dir.join("run.json"))?;
+    crate::report::write_report(dir, title, &figures)?;
+    Ok(rows)
+}
+
 /// Runs every variant on `frames` with one flow computation, writes each variant's results
 /// under `dir/<flow>/`, `compare.md`, `compare.json`, and returns the rows and the output of
 /// the first variant (for figures).
-pub fn compare_frames(
+fn compare_frames(
     ctx: &Context,
     dir: &Path,
     frames: &[Image],
@@ -202,21 +228,19 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let mut record = RunRecord::start(serde_json::to_value(&base)?);
     record.inputs.push(fingerprint(&seq)?);
     let frames = record.time("read", || seq.read_all())?;
-    let (rows, shown) = compare_frames(ctx, &dir, &frames, &base, &truth, &mut record)?;
-    record.results.insert("tracks".into(), shown.tracks.len().into());
-    record
-        .results
-        .insert("detections".into(), shown.detections.len().into());
-    record
-        .results
-        .insert("outliers".into(), serde_json::to_value(&shown.outliers)?);
-    let figures = crate::figures::write_figures(&dir, &frames, &shown, Some(&truth.rows))?;
-    record.write(&dir.join("run.json"))?;
     let title = args
         .input
         .file_name()
         .map_or("compare".into(), |n| n.to_string_lossy().into_owned());
-    crate::report::write_report(&dir, &format!("{title}: comparison"), &figures)?;
+    let rows = compare_and_report(
+        ctx,
+        &dir,
+        &frames,
+        &base,
+        &truth,
+        record,
+        &format!("{title}: comparison"),
+    )?;
     print!("{}", markdown(&table(&rows)));
     println!("results in {}", dir.display());
     Ok(())

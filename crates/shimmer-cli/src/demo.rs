@@ -80,18 +80,16 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     ctx.say("comparing decompositions (compare)");
     let cmp_dir = dir.join("compare");
     std::fs::create_dir_all(&cmp_dir)?;
-    let mut cmp_record = RunRecord::start(serde_json::to_value(&cfg)?);
-    let (rows, shown) = crate::compare::compare_frames(ctx, &cmp_dir, &sim.frames, &cfg, &truth, &mut cmp_record)?;
-    cmp_record.results.insert("tracks".into(), shown.tracks.len().into());
-    cmp_record
-        .results
-        .insert("detections".into(), shown.detections.len().into());
-    cmp_record
-        .results
-        .insert("outliers".into(), serde_json::to_value(&shown.outliers)?);
-    let figures = crate::figures::write_figures(&cmp_dir, &sim.frames, &shown, Some(&truth.rows))?;
-    cmp_record.write(&cmp_dir.join("run.json"))?;
-    crate::report::write_report(&cmp_dir, "demo: comparison of decompositions", &figures)?;
+    let cmp_record = RunRecord::start(serde_json::to_value(&cfg)?);
+    let rows = crate::compare::compare_and_report(
+        ctx,
+        &cmp_dir,
+        &sim.frames,
+        &cfg,
+        &truth,
+        cmp_record,
+        "demo: comparison of decompositions",
+    )?;
 
     if let Some(e) = eval {
         let r = &e.paper.rates;

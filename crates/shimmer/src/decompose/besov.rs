@@ -146,13 +146,7 @@ pub fn decompose(
     params: &DecomposeParams,
     progress: &dyn Progress,
 ) -> Result<Decomposition> {
-    let (t, h, w) = transform.shape();
-    let orthonormal = transform.new_coefficients().len() == t * h * w;
-    if orthonormal {
-        run(f, transform, params, progress, coefficient_loop)
-    } else {
-        run(f, transform, params, progress, signal_loop)
-    }
+    run(f, transform, params, progress, Domain::Auto, None)
 }
 
 /// Runs Algorithm 2 in the signal domain whatever the frame (the reference loop).
@@ -165,10 +159,39 @@ pub fn decompose_signal_domain(
     params: &DecomposeParams,
     progress: &dyn Progress,
 ) -> Result<Decomposition> {
-    run(f, transform, params, progress, signal_loop)
+    run(f, transform, params, progress, Domain::Signal, None)
 }
 
-type Loop = fn(Array3<Complex>, &dyn Transform, &DecomposeParams, &dyn Progress) -> LoopOut;
+/// [`decompose`] with the normalisation scale given (for a volume padded by the caller, whose
+/// padding must not change the range).
+pub(crate) fn decompose_with_scale(
+    f: FlowVolume,
+    transform: &dyn Transform,
+    params: &DecomposeParams,
+    progress: &dyn Progress,
+    scale: f32,
+) -> Result<Decomposition> {
+    run(f, transform, params, progress, Domain::Auto, Some(scale))
+}
+
+/// The normalisation scale of `f`: `max − min` over both components (1 when constant), or
+/// the first non-finite sample.
+pub(crate) fn normalisation_scale(f: &FlowVolume) -> Result<f32> {
+    let (lo, hi) = range(f.as_complex())?;
+    Ok(if hi > lo { hi - lo } else { 1.0 })
+}
+
+/// Which loop runs Algorithm 2.
+#[derive(Clone, Copy, PartialEq)]
+enum Domain {
+    /// On coefficients when the frame is not redundant, else in the signal domain.
+    Auto,
+    /// In the signal domain.
+    Signal,
+}
+
+/// A loop of Algorithm 2 on the normalised `f`, given the plan's zeroed coefficients.
+type Loop = fn(Array3<Complex>, Coefficients, &dyn Transform, &DecomposeParams, &dyn Progress) -> LoopOut;
 
 struct LoopOut {
     u: Array3<Complex>,
@@ -181,42 +204,7 @@ fn run(
     transform: &dyn Transform,
     params: &DecomposeParams,
     progress: &dyn Progress,
-    body: Loop,
-) -> Result<Decomposition> {
-    run_scaled(f, transform, params, progress, body, None)
-}
-
-/// [`decompose`] with the normalisation scale given (for a volume padded by the caller, whose
-/// padding must not change the range).
-pub(crate) fn decompose_with_scale(
-    f: FlowVolume,
-    transform: &dyn Transform,
-    params: &DecomposeParams,
-    progress: &dyn Progress,
-    scale: f32,
-) -> Result<Decomposition> {
-    let (t, h, w) = transform.shape();
-    let body: Loop = if transform.new_coefficients().len() == t * h * w {
-        coefficient_loop
-    } else {
-        signal_loop
-    };
-    run_scaled(f, transform, params, progress, body, Some(scale))
-}
-
-/// The normalisation scale of `f`: `max − min` over both components (1 when constant), or
-/// the first non-finite sample.
-pub(crate) fn normalisation_scale(f: &FlowVolume) -> Result<f32> {
-    let (lo, hi) = range(f.as_complex())?;
-    Ok(if hi > lo { hi - lo } else { 1.0 })
-}
-
-fn run_scaled(
-    f: FlowVolume,
-    transform: &dyn Transform,
-    params: &DecomposeParams,
-    progress: &dyn Progress,
-    body: Loop,
+    domain: Domain,
     scale: Option<f32>,
 ) -> Result<Decomposition> {
     params.validate()?;
@@ -237,8 +225,15 @@ fn run_scaled(
     }
     let inv = 1.0 / scale;
     f.par_mapv_inplace(|z| z * inv);
+    // One set of coefficients tells whether the frame is redundant and is the loop's own.
+    let c = transform.new_coefficients();
+    let body: Loop = if domain == Domain::Auto && c.len() == f.len() {
+        coefficient_loop
+    } else {
+        signal_loop
+    };
     progress.start(params.max_iterations as u64, "decompose");
-    let LoopOut { mut u, mut v, changes } = body(f, transform, params, progress);
+    let LoopOut { mut u, mut v, changes } = body(f, c, transform, params, progress);
     progress.finish();
     u.par_mapv_inplace(|z| z * scale);
     v.par_mapv_inplace(|z| z * scale);
@@ -308,6 +303,7 @@ fn sub_into(out: &mut Array3<Complex>, a: &Array3<Complex>, b: &Array3<Complex>)
 /// The reference loop: `f, u, v`, a work volume `r` and one set of coefficients.
 fn signal_loop(
     f: Array3<Complex>,
+    mut c: Coefficients,
     transform: &dyn Transform,
     params: &DecomposeParams,
     progress: &dyn Progress,
@@ -316,7 +312,6 @@ fn signal_loop(
     let mut u = Array3::<Complex>::zeros(f.dim());
     let mut v = Array3::<Complex>::zeros(f.dim());
     let mut r = Array3::<Complex>::zeros(f.dim());
-    let mut c: Coefficients = transform.new_coefficients();
     let mut changes = Vec::new();
     // Each change is summed in the same pass that forms the next step's input.
     sub_into(&mut r, &f, &u);
@@ -384,13 +379,13 @@ fn iterate(
 /// one pass finds the iteration count and a second writes `u` (over `c`) and `v`.
 fn coefficient_loop(
     mut f: Array3<Complex>,
+    mut c: Coefficients,
     transform: &dyn Transform,
     params: &DecomposeParams,
     progress: &dyn Progress,
 ) -> LoopOut {
     let (t_mu, t_lambda) = (2.0 * params.mu, 2.0 * params.lambda);
     let nmax = params.max_iterations;
-    let mut c = transform.new_coefficients();
     transform.forward(f.view(), &mut c);
     // Pass 1: the squared changes of every iteration, summed in fixed chunks.
     let mut du2 = vec![0f64; nmax];

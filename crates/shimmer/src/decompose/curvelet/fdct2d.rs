@@ -2,15 +2,17 @@
 //! (Candès, Demanet, Donoho, Ying, "Fast discrete curvelet transforms", Multiscale Model.
 //! Simul. 5(3), 2006, doi:10.1137/05064182X, sec. 3.3 and 6).
 
-use ndarray::{ArrayView2, ArrayView3, ArrayViewMut3, Axis};
+use ndarray::{ArrayView3, ArrayViewMut3, Axis};
 use rayon::prelude::*;
 
 use super::fft::Work;
 use super::tiling::Tiling;
 use super::wrapping::WrapPlan;
-use super::{band_infos, check_scales, BandInfo, BandKind, Error, Finest};
+use super::{
+    band_infos, band_lens, check_layout, check_scales, copy_row_major, plan_coefficients, BandInfo, Error, Finest,
+};
 use crate::core::Complex;
-use crate::decompose::{Band, Coefficients, Transform};
+use crate::decompose::{Coefficients, Transform};
 
 const NAME: &str = "curvelet2d";
 
@@ -110,34 +112,10 @@ impl Curvelet2d {
         self.plan.coefficient_len() as f64 / self.plan.len() as f64
     }
 
-    /// Per-frame length of each band, wavelet band last.
-    fn frame_lens(&self) -> Vec<usize> {
-        let mut lens: Vec<usize> = self.plan.bands.iter().map(|b| b.len()).collect();
-        if self.plan.finest == Finest::Wavelets {
-            lens.push(self.plan.len());
-        }
-        lens
-    }
-
-    fn check_layout(&self, c: &Coefficients) {
-        let lens = self.frame_lens();
-        assert_eq!(c.bands.len(), lens.len(), "{NAME}: coefficients of another plan");
-        for (b, len) in c.bands.iter().zip(lens) {
-            assert_eq!(b.data.len(), len * self.shape.0, "{NAME}: coefficients of another plan");
-        }
-    }
-
     /// Whether to spread frames over threads (each frame then on one thread) rather than
     /// the bands of one frame. Either way gives the same numbers.
     fn frames_in_parallel(&self) -> bool {
         self.shape.0 >= rayon::current_num_threads()
-    }
-}
-
-fn copy_frame(x: &ArrayView2<'_, Complex>, dst: &mut [Complex]) {
-    match x.as_slice() {
-        Some(s) => dst.copy_from_slice(s),
-        None => dst.iter_mut().zip(x.iter()).for_each(|(d, s)| *d = *s),
     }
 }
 
@@ -147,34 +125,14 @@ impl Transform for Curvelet2d {
     }
 
     fn new_coefficients(&self) -> Coefficients {
-        let t = self.shape.0;
-        let mut bands: Vec<Band> = self
-            .plan
-            .bands
-            .iter()
-            .map(|b| Band {
-                coarsest: b.kind == BandKind::Coarsest,
-                scale: b.scale,
-                direction: b.direction,
-                data: vec![Complex::default(); b.len() * t],
-            })
-            .collect();
-        if self.plan.finest == Finest::Wavelets {
-            bands.push(Band {
-                coarsest: false,
-                scale: self.plan.nbscales - 1,
-                direction: 0,
-                data: vec![Complex::default(); self.plan.len() * t],
-            });
-        }
-        Coefficients { bands }
+        plan_coefficients(&self.plan, self.shape.0)
     }
 
     fn forward(&self, x: ArrayView3<'_, Complex>, out: &mut Coefficients) {
         assert_eq!(x.dim(), self.shape, "{NAME}: volume of the wrong shape");
-        self.check_layout(out);
+        check_layout(&self.plan, out, self.shape.0, NAME);
         let t = self.shape.0;
-        let lens = self.frame_lens();
+        let lens = band_lens(&self.plan);
         let mut frames: Vec<Vec<&mut [Complex]>> = (0..t).map(|_| Vec::with_capacity(lens.len())).collect();
         for (band, len) in out.bands.iter_mut().zip(&lens) {
             for (f, chunk) in frames.iter_mut().zip(band.data.chunks_mut(*len)) {
@@ -184,7 +142,7 @@ impl Transform for Curvelet2d {
         let run = |(i, mut outs): (usize, Vec<&mut [Complex]>), parallel: bool, work: &mut Work| {
             let frame = x.index_axis(Axis(0), i);
             self.plan
-                .forward_grid(|dst| copy_frame(&frame, dst), &mut outs, parallel, work);
+                .forward_grid(|dst| copy_row_major(&frame, dst), &mut outs, parallel, work);
         };
         if self.frames_in_parallel() {
             frames
@@ -199,9 +157,9 @@ impl Transform for Curvelet2d {
 
     fn inverse(&self, c: &Coefficients, mut out: ArrayViewMut3<'_, Complex>) {
         assert_eq!(out.dim(), self.shape, "{NAME}: output of the wrong shape");
-        self.check_layout(c);
+        check_layout(&self.plan, c, self.shape.0, NAME);
         let t = self.shape.0;
-        let lens = self.frame_lens();
+        let lens = band_lens(&self.plan);
         let mut frames: Vec<Vec<&[Complex]>> = (0..t).map(|_| Vec::with_capacity(lens.len())).collect();
         for (band, len) in c.bands.iter().zip(&lens) {
             for (f, chunk) in frames.iter_mut().zip(band.data.chunks(*len)) {

@@ -7,9 +7,9 @@ use ndarray::{ArrayView3, ArrayViewMut3};
 use super::fft::Work;
 use super::tiling::Tiling;
 use super::wrapping::WrapPlan;
-use super::{band_infos, check_scales, BandInfo, BandKind, Error, Finest};
+use super::{band_infos, check_layout, check_scales, copy_row_major, plan_coefficients, BandInfo, Error, Finest};
 use crate::core::Complex;
-use crate::decompose::{Band, Coefficients, Transform};
+use crate::decompose::{Coefficients, Transform};
 
 const NAME: &str = "curvelet3d";
 
@@ -106,25 +106,6 @@ impl Curvelet3d {
     pub fn redundancy(&self) -> f64 {
         self.plan.coefficient_len() as f64 / self.plan.len() as f64
     }
-
-    fn check_layout(&self, c: &Coefficients) {
-        let n = self.plan.bands.len() + usize::from(self.plan.finest == Finest::Wavelets);
-        assert_eq!(c.bands.len(), n, "{NAME}: coefficients of another plan");
-        for (b, band) in c.bands.iter().zip(self.plan.bands.iter()) {
-            assert_eq!(b.data.len(), band.len(), "{NAME}: coefficients of another plan");
-        }
-        if let Some(w) = c.bands.get(self.plan.bands.len()) {
-            assert_eq!(w.data.len(), self.plan.len(), "{NAME}: coefficients of another plan");
-        }
-    }
-}
-
-/// Copies `x` into `dst` in row-major order.
-fn copy_volume(x: &ArrayView3<'_, Complex>, dst: &mut [Complex]) {
-    match x.as_slice() {
-        Some(s) => dst.copy_from_slice(s),
-        None => dst.iter_mut().zip(x.iter()).for_each(|(d, s)| *d = *s),
-    }
 }
 
 impl Transform for Curvelet3d {
@@ -133,39 +114,20 @@ impl Transform for Curvelet3d {
     }
 
     fn new_coefficients(&self) -> Coefficients {
-        let mut bands: Vec<Band> = self
-            .plan
-            .bands
-            .iter()
-            .map(|b| Band {
-                coarsest: b.kind == BandKind::Coarsest,
-                scale: b.scale,
-                direction: b.direction,
-                data: vec![Complex::default(); b.len()],
-            })
-            .collect();
-        if self.plan.finest == Finest::Wavelets {
-            bands.push(Band {
-                coarsest: false,
-                scale: self.plan.nbscales - 1,
-                direction: 0,
-                data: vec![Complex::default(); self.plan.len()],
-            });
-        }
-        Coefficients { bands }
+        plan_coefficients(&self.plan, 1)
     }
 
     fn forward(&self, x: ArrayView3<'_, Complex>, out: &mut Coefficients) {
         assert_eq!(x.dim(), self.shape, "{NAME}: volume of the wrong shape");
-        self.check_layout(out);
+        check_layout(&self.plan, out, 1, NAME);
         let mut outs: Vec<&mut [Complex]> = out.bands.iter_mut().map(|b| b.data.as_mut_slice()).collect();
         self.plan
-            .forward_grid(|dst| copy_volume(&x, dst), &mut outs, true, &mut Work::default());
+            .forward_grid(|dst| copy_row_major(&x, dst), &mut outs, true, &mut Work::default());
     }
 
     fn inverse(&self, c: &Coefficients, mut out: ArrayViewMut3<'_, Complex>) {
         assert_eq!(out.dim(), self.shape, "{NAME}: output of the wrong shape");
-        self.check_layout(c);
+        check_layout(&self.plan, c, 1, NAME);
         let ins: Vec<&[Complex]> = c.bands.iter().map(|b| b.data.as_slice()).collect();
         let mut work = Work::default();
         if let Some(dst) = out.as_slice_mut() {

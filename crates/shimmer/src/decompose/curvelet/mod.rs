@@ -43,6 +43,11 @@ pub use fdct3d::{Curvelet3d, Curvelet3dParams};
 
 use std::fmt;
 
+use ndarray::{ArrayView, Dimension};
+
+use crate::core::Complex;
+use crate::decompose::{Band, Coefficients};
+
 /// What the finest scale holds (CurveLab's `finest` / `allcurvelets` option).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Finest {
@@ -250,6 +255,56 @@ fn band_infos<const D: usize>(plan: &wrapping::WrapPlan<D>) -> Vec<BandInfo> {
         });
     }
     out
+}
+
+/// Length of each band of one application of `plan` (wavelet band last where there is one).
+fn band_lens<const D: usize>(plan: &wrapping::WrapPlan<D>) -> Vec<usize> {
+    let mut lens: Vec<usize> = plan.bands.iter().map(|b| b.len()).collect();
+    if plan.finest == Finest::Wavelets {
+        lens.push(plan.len());
+    }
+    lens
+}
+
+/// Zeroed coefficients of `copies` applications of `plan` (one per frame in 2-D): band `b`
+/// holds `copies` boxes of band `b`, one after the other.
+fn plan_coefficients<const D: usize>(plan: &wrapping::WrapPlan<D>, copies: usize) -> Coefficients {
+    let mut bands: Vec<Band> = plan
+        .bands
+        .iter()
+        .map(|b| Band {
+            coarsest: b.kind == BandKind::Coarsest,
+            scale: b.scale,
+            direction: b.direction,
+            data: vec![Complex::default(); b.len() * copies],
+        })
+        .collect();
+    if plan.finest == Finest::Wavelets {
+        bands.push(Band {
+            coarsest: false,
+            scale: plan.nbscales - 1,
+            direction: 0,
+            data: vec![Complex::default(); plan.len() * copies],
+        });
+    }
+    Coefficients { bands }
+}
+
+/// Panics unless `c` has the layout of [`plan_coefficients`]`(plan, copies)`.
+fn check_layout<const D: usize>(plan: &wrapping::WrapPlan<D>, c: &Coefficients, copies: usize, name: &str) {
+    let lens = band_lens(plan);
+    assert_eq!(c.bands.len(), lens.len(), "{name}: coefficients of another plan");
+    for (b, len) in c.bands.iter().zip(lens) {
+        assert_eq!(b.data.len(), len * copies, "{name}: coefficients of another plan");
+    }
+}
+
+/// Copies `x` into `dst` in row-major order.
+fn copy_row_major<D: Dimension>(x: &ArrayView<'_, Complex, D>, dst: &mut [Complex]) {
+    match x.as_slice() {
+        Some(s) => dst.copy_from_slice(s),
+        None => dst.iter_mut().zip(x.iter()).for_each(|(d, s)| *d = *s),
+    }
 }
 
 #[cfg(test)]

@@ -107,20 +107,9 @@ pub fn decompose_volume(
     drop(f);
     let d = decompose_with_scale(big, transform.as_ref(), params, progress, scale)?;
     let crop = |v: FlowVolume| FlowVolume::from_complex(v.as_complex().slice(s![..t, ..h, ..w]).to_owned());
-    let Decomposition {
-        cartoon,
-        texture,
-        iterations,
-        changes,
-        scale,
-    } = d;
-    let cartoon = crop(cartoon);
-    let texture = crop(texture);
     Ok(Decomposition {
-        cartoon,
-        texture,
-        iterations,
-        changes,
-        scale,
+        cartoon: crop(d.cartoon),
+        texture: crop(d.texture),
+        ..d
     })
 }

@@ -100,7 +100,7 @@ struct Pass {
 }
 
 /// The smallest `2^a 3^b 5^c ≥ n` (sizes rustfft handles with its fastest butterflies).
-fn fast_len(n: usize) -> usize {
+pub(crate) fn fast_len(n: usize) -> usize {
     let mut best = n.next_power_of_two();
     let mut p5 = 1;
     while p5 < 2 * n {
@@ -418,5 +418,7 @@ mod tests {
         assert_eq!(fast_len(3016), 3072);
         assert_eq!(fast_len(1001), 1024);
         assert_eq!(fast_len(1697), 1728);
+        assert_eq!(fast_len(97), 100);
+        assert_eq!(fast_len(121), 125);
     }
 }

@@ -24,6 +24,7 @@ pub use camera::{
     Compensation,
 };
 pub use error::{Error, Result};
+pub(crate) use gaussian::fast_len;
 pub use gaussian::{gaussian_kernel, GaussianParams, GaussianSmoother};
 pub use outliers::{find_outlier_frames, repair_outlier_frames, replace_frames, OutlierParams, OutlierReport};
 pub use rigid::{normalisation_px, RigidMotion};

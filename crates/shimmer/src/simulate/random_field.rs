@@ -16,23 +16,6 @@ use rustfft::{Fft, FftPlanner};
 
 use super::seeds::{self, Stream};
 
-/// The smallest `n' ≥ n` whose only prime factors are 2, 3 and 5 (fast FFT sizes).
-pub(crate) fn fast_size(n: usize) -> usize {
-    let mut m = n.max(1);
-    loop {
-        let mut k = m;
-        for p in [2, 3, 5] {
-            while k.is_multiple_of(p) {
-                k /= p;
-            }
-        }
-        if k == 1 {
-            return m;
-        }
-        m += 1;
-    }
-}
-
 /// A planned inverse 2-D FFT over a `rows × cols` row-major buffer (unnormalised, as
 /// RustFFT computes it).
 pub(crate) struct InverseFft2 {
@@ -159,14 +142,6 @@ impl FieldGenerator {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fast_sizes() {
-        assert_eq!(fast_size(1), 1);
-        assert_eq!(fast_size(7), 8);
-        assert_eq!(fast_size(97), 100);
-        assert_eq!(fast_size(121), 125);
-    }
 
     #[test]
     fn inverse_fft_matches_naive_dft() {

@@ -18,9 +18,10 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::error::{check_positive, check_range, Error};
-use super::random_field::{fast_size, FieldGenerator};
+use super::random_field::FieldGenerator;
 use super::seeds::{self, Stream};
 use crate::core::Image;
+use crate::motion::fast_len;
 
 /// Parameters of the procedural background.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -80,7 +81,7 @@ fn soft_edge(d: f64, sigma: f64) -> f64 {
 
 /// A `rows × cols` procedural canvas from the stream `seed`.
 pub(crate) fn procedural(rows: usize, cols: usize, p: &TextureParams, seed: u64) -> Image {
-    let (br, bc) = (fast_size(rows), fast_size(cols));
+    let (br, bc) = (fast_len(rows), fast_len(cols));
     let f0 = 1.0 / p.largest_px;
     let two_pi_s = 2.0 * std::f64::consts::PI * p.smoothing_px;
     let beta = p.beta;

@@ -44,8 +44,9 @@ use rayon::prelude::*;
 use super::error::{check_positive, check_range, Error};
 use super::interp::{Boundary, Plane};
 use super::noise::NoiseParams;
-use super::random_field::{fast_size, FieldGenerator};
+use super::random_field::FieldGenerator;
 use super::seeds::Stream;
+use crate::motion::fast_len;
 use rustfft::num_complex::Complex32;
 
 /// The one-axis Zernike-tilt coefficient of Kolmogorov turbulence, `σ² = C (D/r0)^(5/3) (λ/D)²`.
@@ -368,7 +369,7 @@ impl FieldSequence {
         } else {
             match temporal {
                 TemporalModel::Ar1 { rho } => {
-                    let (br, bc) = (fast_size(rows + margin), fast_size(cols + margin));
+                    let (br, bc) = (fast_len(rows + margin), fast_len(cols + margin));
                     if br.max(bc) > MAX_BOX {
                         return Err(too_big(br.max(bc)));
                     }
@@ -381,8 +382,8 @@ impl FieldSequence {
                 TemporalModel::FrozenFlow { wind_px } => {
                     let travel = |w: f64| (w.abs() * frames.saturating_sub(1) as f64).ceil() as usize;
                     // 4 extra samples for the bicubic taps.
-                    let br = fast_size(rows + travel(wind_px[1]) + margin + 4);
-                    let bc = fast_size(cols + travel(wind_px[0]) + margin + 4);
+                    let br = fast_len(rows + travel(wind_px[1]) + margin + 4);
+                    let bc = fast_len(cols + travel(wind_px[0]) + margin + 4);
                     if br.max(bc) > MAX_BOX {
                         return Err(too_big(br.max(bc)));
                     }

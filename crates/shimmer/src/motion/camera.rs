@@ -233,9 +233,9 @@ pub fn compensate_volume(volume: &mut FlowVolume, params: &CameraParams) -> Resu
         .axis_iter(Axis(0))
         .into_par_iter()
         .enumerate()
-        .map(|(k, p)| {
-            let plane: Vec<Complex> = p.iter().copied().collect();
-            camera.estimate_plane(&plane, k)
+        .map(|(k, p)| match p.as_slice() {
+            Some(plane) => camera.estimate_plane(plane, k),
+            None => camera.estimate_plane(&p.iter().copied().collect::<Vec<Complex>>(), k),
         })
         .collect();
     let mut m = FlowVolume::zeros(t, h, w);

@@ -498,12 +498,13 @@ impl SceneRenderer {
             return None;
         }
         self.next += 1;
-        let now = match self.current.take() {
+        let mut now = match self.current.take() {
             Some(c) => c,
             None => self.render_clean(k),
         };
         let (rows, cols) = (self.rows, self.cols);
-        let clean = Array2::from_shape_vec((rows, cols), now.value.clone()).expect("rows × cols");
+        // The labels and weights of `now` are still needed (flow, occlusion); its values are not.
+        let clean = Array2::from_shape_vec((rows, cols), std::mem::take(&mut now.value)).expect("rows × cols");
         let degraded = match self.degrader.take() {
             Some(mut d) => {
                 let out = d.next_with(|x, y| self.composite(k, x, y).0);

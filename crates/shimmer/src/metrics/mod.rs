@@ -9,13 +9,18 @@
 //!   doi:10.1007/978-3-319-48881-3_2) at IoU ≥ 0.5, computed as py-motmetrics 1.4 does
 //!   (its `MOTAccumulator`, `compare_to_groundtruth` and metric definitions), so that the
 //!   numbers can be compared with published ones.
+//! - [`hota`]: HOTA, DetA, AssA, LocA (Luiten et al., IJCV 2021, doi:10.1007/s11263-020-01375-2)
+//!   as trackeval 1.3.0 computes them, on every row as given (its `0/0` conventions, not NaN).
+//! - [`masks`]: mean IoU and Dice of label images (segmentation scores).
 //!
 //! Inputs are MOTChallenge rows ([`MotRow`]): frames, ids and boxes; ground-truth rows with
 //! `conf = 0` are don't-care regions. Frames scored are those that appear in either input.
 //! Ratios that are `0/0` are NaN (written as `null` in JSON).
 
 pub mod clear_mot;
+pub mod hota;
 pub mod identity;
+pub mod masks;
 pub mod paper;
 
 use std::collections::BTreeMap;
@@ -23,7 +28,9 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 pub use clear_mot::{mot_scores, MotAccumulator, MotScores};
-pub use paper::{paper_scores, Counts, FrameScores, PaperScores, Rates};
+pub use hota::{hota_scores, HotaScores};
+pub use masks::{mask_scores, MaskScores};
+pub use paper::{paper_scores, Counts, FrameMean, FrameScores, PaperScores, Rates};
 
 use crate::io::mot::MotRow;
 
@@ -85,13 +92,17 @@ pub struct Evaluation {
     pub paper: PaperScores,
     /// CLEAR-MOT and identity scores.
     pub mot: MotScores,
+    /// HOTA scores (every row as given; see [`hota_scores`]).
+    pub hota: HotaScores,
 }
 
-/// The paper's scores and the CLEAR-MOT / identity scores of `pred` against `truth`.
+/// The paper's scores, the CLEAR-MOT / identity scores and the HOTA scores of `pred` against
+/// `truth`.
 pub fn evaluate(truth: &[MotRow], pred: &[MotRow], params: &MotParams) -> Result<Evaluation, Error> {
     Ok(Evaluation {
         paper: paper_scores(truth, pred),
         mot: mot_scores(truth, pred, params)?,
+        hota: hota_scores(truth, pred),
     })
 }
 

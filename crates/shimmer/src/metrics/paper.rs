@@ -9,8 +9,28 @@
 //! region overlapping an object cannot turn a correct detection into a miss).
 //!
 //! `F1 = 2TP/(2TP+FP+FN)`, `PPV = TP/(TP+FP)`, `FDR = FP/(TP+FP)`, `FNR = FN/(TP+FN)`,
-//! `ACC = TP/(TP+FP+FN)`, per frame and pooled (counts summed over the frames, then the
-//! ratios).
+//! `ACC = TP/(TP+FP+FN)`, three ways:
+//!
+//! - **pooled** ([`PaperScores::rates`]): counts summed over the frames, then the ratios;
+//! - **per-frame mean** ([`PaperScores::frame_mean`]), the paper's convention: each frame's
+//!   five ratios, averaged over the scored frames. Every FNR the paper prints is k/(frames − 1)
+//!   (10/112, 27/99, 8/99, 6/99), so its tables are such means over the flow fields. A ratio
+//!   whose denominator is 0 in a frame enters the mean at its best value that the counts allow:
+//!   a frame with no prediction has FDR 0 and PPV 1 (nothing was wrongly reported), a frame
+//!   with no ground-truth object has FNR 0 (nothing was missed); F1 and ACC of such frames are
+//!   0 unless both counts are 0. A frame where TP + FP + FN = 0 (only don't-care regions and
+//!   predictions dropped in them) has no ratio at all and is left out of every mean. With this
+//!   rule the paper's tables can be rebuilt from whole counts (the tests below rebuild six of
+//!   its nine rows; `bench/paper_tables.py` searches all nine: eight are reproduced): taking
+//!   0/0 as 0, or leaving such frames out, gives other PPVs;
+//! - **the paper's tables** ([`PaperScores::table_mean`]): the same per-frame mean, but
+//!   with the paper's count of misses, `FN = max(0, objects − predictions)`: a frame whose
+//!   only prediction lies outside the object's box counts a false positive and no miss. The
+//!   tables need it: with one car per frame, its FNRs (k/(frames − 1)) and PPVs can only be
+//!   reproduced if such frames add to FDR but not to FNR (in Courtyard2's wavelet row, 54 of
+//!   112 frames are of this kind, while its curvelet row, on the same ground truth, has 16).
+//!   Use it to compare with the paper's numbers; [`PaperScores::frame_mean`] (Fawcett's counts)
+//!   is the one to report.
 
 use serde::{Deserialize, Serialize};
 
@@ -82,6 +102,59 @@ pub struct FrameScores {
     pub rates: Rates,
 }
 
+/// Ratios averaged over frames (see the module docs for frames with a zero denominator).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameMean {
+    /// The five ratios, each the mean of the frames' ratios.
+    pub rates: Rates,
+    /// The number of frames averaged (those with TP + FP + FN > 0).
+    pub frames: usize,
+}
+
+impl FrameMean {
+    /// The mean of the frames' ratios, by the paper's rule for zero denominators.
+    pub fn of(counts: impl IntoIterator<Item = Counts>) -> FrameMean {
+        let (mut sum, mut n) = ([0.0f64; 5], 0usize);
+        for c in counts {
+            let (tp, fp, fn_) = (
+                c.true_positives as f64,
+                c.false_positives as f64,
+                c.false_negatives as f64,
+            );
+            if tp + fp + fn_ == 0.0 {
+                continue;
+            }
+            // The best value the counts allow where a denominator is 0: nothing reported
+            // means nothing wrongly reported (FDR 0, PPV 1); nothing to find means nothing
+            // missed (FNR 0).
+            let fdr = if tp + fp > 0.0 { fp / (tp + fp) } else { 0.0 };
+            let fnr = if tp + fn_ > 0.0 { fn_ / (tp + fn_) } else { 0.0 };
+            let frame = [
+                2.0 * tp / (2.0 * tp + fp + fn_),
+                fdr,
+                1.0 - fdr,
+                fnr,
+                tp / (tp + fp + fn_),
+            ];
+            for (s, v) in sum.iter_mut().zip(frame) {
+                *s += v;
+            }
+            n += 1;
+        }
+        let m = |i: usize| ratio(sum[i], n as f64);
+        FrameMean {
+            rates: Rates {
+                f1: m(0),
+                fdr: m(1),
+                ppv: m(2),
+                fnr: m(3),
+                acc: m(4),
+            },
+            frames: n,
+        }
+    }
+}
+
 /// The paper's scores of a sequence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PaperScores {
@@ -91,6 +164,11 @@ pub struct PaperScores {
     pub pooled: Counts,
     /// The ratios of the pooled counts.
     pub rates: Rates,
+    /// The paper's convention: each frame's ratios averaged over the frames.
+    pub frame_mean: FrameMean,
+    /// As the paper's tables count: per-frame means with `FN = max(0, objects − predictions)`
+    /// in each frame (see the module docs).
+    pub table_mean: FrameMean,
 }
 
 /// The paper's scores of `pred` against `truth` (see the module docs).
@@ -108,10 +186,24 @@ pub fn paper_scores(truth: &[MotRow], pred: &[MotRow]) -> PaperScores {
             }
         })
         .collect();
+    let frame_mean = FrameMean::of(frames.iter().map(|f| f.counts));
+    let table_mean = FrameMean::of(frames.iter().map(|f| table_counts(&f.counts)));
     PaperScores {
         frames,
         pooled,
         rates: pooled.rates(),
+        frame_mean,
+        table_mean,
+    }
+}
+
+/// A frame's counts as the paper's tables count misses: `FN = max(0, objects − predictions)`.
+fn table_counts(c: &Counts) -> Counts {
+    let objects = c.true_positives + c.false_negatives;
+    let predictions = c.true_positives + c.false_positives;
+    Counts {
+        false_negatives: objects.saturating_sub(predictions),
+        ..*c
     }
 }
 
@@ -248,5 +340,119 @@ mod tests {
             }
         );
         assert!(paper_scores(&[], &[]).rates.f1.is_nan());
+    }
+    #[test]
+    fn frame_means_follow_the_papers_rule_for_empty_frames() {
+        // Frame 0: TP 1, FP 1 (F1 2/3, FDR 1/2, PPV 1/2, FNR 0, ACC 1/2).
+        // Frame 1: a miss and no prediction (F1 0, FDR 0/0 → 0, PPV → 1, FNR 1, ACC 0).
+        // Frame 2: a prediction and no object (F1 0, FDR 1, PPV 0, FNR 0/0 → 0, ACC 0).
+        // Frame 3: only a don't-care region and a prediction dropped in it: left out.
+        let truth = vec![
+            row(0, 1, 0.0, 0.0, 10.0, 10.0, 1.0),
+            row(1, 1, 0.0, 0.0, 10.0, 10.0, 1.0),
+            row(3, -1, 0.0, 0.0, 10.0, 10.0, 0.0),
+        ];
+        let pred = vec![
+            row(0, 1, 2.0, 2.0, 4.0, 4.0, 1.0),
+            row(0, 2, 50.0, 50.0, 4.0, 4.0, 1.0),
+            row(2, 1, 50.0, 50.0, 4.0, 4.0, 1.0),
+            row(3, 1, 2.0, 2.0, 4.0, 4.0, 1.0),
+        ];
+        let m = paper_scores(&truth, &pred).frame_mean;
+        assert_eq!(m.frames, 3);
+        // Sums of at most three exact small fractions over 3: within 2 ulp of the quotient.
+        let close = |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON;
+        let r = m.rates;
+        assert!(close(r.f1, (2.0 / 3.0) / 3.0), "F1 {}", r.f1);
+        assert!(close(r.fdr, 1.5 / 3.0), "FDR {}", r.fdr);
+        assert!(close(r.ppv, 1.5 / 3.0), "PPV {}", r.ppv);
+        assert!(close(r.fnr, 1.0 / 3.0), "FNR {}", r.fnr);
+        assert!(close(r.acc, 0.5 / 3.0), "ACC {}", r.acc);
+        // The pooled rates of the same counts (TP 1, FP 2, FN 1) differ: F1 2/5.
+        assert_eq!(paper_scores(&truth, &pred).rates.f1, 0.4);
+        // Nothing at all: no frame, every mean 0/0.
+        assert!(FrameMean::of([]).rates.f1.is_nan());
+    }
+
+    #[test]
+    fn table_counts_miss_only_frames_without_predictions() {
+        // One object; the only prediction lies outside its box: Fawcett's counts give TP 0,
+        // FP 1, FN 1; the paper's tables count FP 1 and no miss.
+        let truth = vec![row(0, 1, 0.0, 0.0, 10.0, 10.0, 1.0)];
+        let pred = vec![row(0, 1, 50.0, 50.0, 4.0, 4.0, 1.0)];
+        let s = paper_scores(&truth, &pred);
+        assert_eq!(s.frame_mean.rates.fnr, 1.0);
+        assert_eq!(s.table_mean.rates.fnr, 0.0);
+        assert_eq!(s.table_mean.rates.fdr, 1.0);
+    }
+
+    /// Frames of one car (one ground-truth box each): `perfect` frames with the car found and
+    /// nothing else, `one_fp` frames with the car found and one false positive, `missed` frames
+    /// with no prediction, `wrong` frames whose one prediction lies outside the car's box.
+    fn composed(perfect: usize, one_fp: usize, missed: usize, wrong: usize) -> (Vec<MotRow>, Vec<MotRow>) {
+        let (mut truth, mut pred) = (Vec::new(), Vec::new());
+        let kinds = [(perfect, 0), (one_fp, 1), (missed, 2), (wrong, 3)];
+        let mut frame = 0;
+        for (n, kind) in kinds {
+            for _ in 0..n {
+                truth.push(row(frame, 1, 0.0, 0.0, 10.0, 10.0, 1.0));
+                match kind {
+                    0 => pred.push(row(frame, 1, 2.0, 2.0, 4.0, 4.0, 1.0)),
+                    1 => {
+                        pred.push(row(frame, 1, 2.0, 2.0, 4.0, 4.0, 1.0));
+                        pred.push(row(frame, 2, 50.0, 50.0, 4.0, 4.0, 1.0));
+                    }
+                    2 => {}
+                    _ => pred.push(row(frame, 2, 50.0, 50.0, 4.0, 4.0, 1.0)),
+                }
+                frame += 1;
+            }
+        }
+        (truth, pred)
+    }
+
+    #[test]
+    fn table_means_reproduce_the_papers_tables() {
+        // Rows of the paper's tables (F1, FDR, PPV, ACC, FNR) and the frame counts that give
+        // them, found by an exhaustive search over compositions of one-car frames (each row
+        // below is the search's only composition, except Courtyard2 u_C, which has three
+        // close ones). The paper prints 4 decimals, so each mean must round to its figure:
+        // |ours − printed| ≤ 5e-5.
+        let rows = [
+            (
+                "Courtyard2 u_C",
+                (75, 11, 10, 16),
+                [0.7351, 0.1920, 0.8080, 0.7188, 0.0893],
+            ),
+            (
+                "Courtyard2 u_W",
+                (39, 2, 17, 54),
+                [0.3601, 0.4911, 0.5089, 0.3571, 0.1518],
+            ),
+            (
+                "Courtyard4 u_C",
+                (56, 4, 27, 12),
+                [0.5926, 0.1414, 0.8586, 0.5859, 0.2727],
+            ),
+            (
+                "Courtyard4 u_W",
+                (36, 5, 36, 22),
+                [0.3973, 0.2475, 0.7525, 0.3889, 0.3636],
+            ),
+            ("Field1 u_C", (73, 0, 8, 18), [0.7374, 0.1818, 0.8182, 0.7374, 0.0808]),
+            ("Field1 u_W", (25, 5, 22, 47), [0.2862, 0.5000, 0.5000, 0.2778, 0.2222]),
+        ];
+        for (name, (p, f, m, w), printed) in rows {
+            let (truth, pred) = composed(p, f, m, w);
+            let s = paper_scores(&truth, &pred);
+            let r = s.table_mean.rates;
+            let ours = [r.f1, r.fdr, r.ppv, r.acc, r.fnr];
+            for (o, t) in ours.iter().zip(printed) {
+                assert!((o - t).abs() <= 5e-5 + 1e-12, "{name}: {ours:?} against {printed:?}");
+            }
+            // Fawcett's counts add the `wrong` frames to the misses: FNR (m + w)/frames.
+            let n = (p + f + m + w) as f64;
+            assert!((s.frame_mean.rates.fnr - (m + w) as f64 / n).abs() < 1e-12, "{name}");
+        }
     }
 }

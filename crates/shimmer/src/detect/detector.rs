@@ -81,6 +81,27 @@ impl Detector {
         Ok(mask_to_array(&self.cleaned(magnitude, threshold)?))
     }
 
+    /// The labels of the cleaned mask's 8-connected regions (0 outside, `1 …` in the raster
+    /// order of each region's first pixel, as [`Detector::detect_field`] numbers them) and
+    /// each region's bounding box, so that a detection's pixels can be found again from its
+    /// box.
+    pub fn region_labels(
+        &self,
+        magnitude: ArrayView2<'_, f32>,
+        threshold: &Threshold,
+    ) -> Result<(Array2<u32>, Vec<crate::core::BBox>), Error> {
+        let mask = self.cleaned(magnitude, threshold)?;
+        let boxes = regions(&mask, magnitude, &[]).into_iter().map(|r| r.bbox).collect();
+        let labels = imageproc::region_labelling::connected_components(
+            &mask,
+            imageproc::region_labelling::Connectivity::Eight,
+            image::Luma([0u8]),
+        );
+        let (h, w) = magnitude.dim();
+        let labels = Array2::from_shape_vec((h, w), labels.into_raw()).expect("w × h labels");
+        Ok((labels, boxes))
+    }
+
     /// The detections of one field `frame` given its threshold; with `motion` (that field's
     /// optical flow and camera-model flow), each carries its [`RegionFlow`].
     pub fn detect_field(

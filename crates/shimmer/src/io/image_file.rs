@@ -114,27 +114,79 @@ fn luma<T: Copy + Into<f64>>(raw: &[T], stride: usize, scale: f32) -> Vec<f32> {
 /// to 8 bits, or scaled by 257 to 16 bits.
 pub fn write_png(path: &Path, image: &Image, depth: BitDepth) -> Result<()> {
     let (h, w) = image.dim();
-    let mut bytes = Vec::new();
-    let encoded = match depth {
-        BitDepth::Eight => {
-            let px: Vec<u8> = image.iter().map(|&g| g.round().clamp(0.0, 255.0) as u8).collect();
-            let buf: ImageBuffer<Luma<u8>, _> = ImageBuffer::from_raw(w as u32, h as u32, px).expect("h × w pixels");
-            buf.write_to(&mut Cursor::new(&mut bytes), ImageFormat::Png)
-        }
-        BitDepth::Sixteen | BitDepth::Float => {
-            let px: Vec<u16> = image
+    match depth {
+        BitDepth::Eight => write_grey_png(
+            path,
+            w,
+            h,
+            image.iter().map(|&g| g.round().clamp(0.0, 255.0) as u8).collect(),
+        ),
+        BitDepth::Sixteen | BitDepth::Float => write_grey_png(
+            path,
+            w,
+            h,
+            image
                 .iter()
                 .map(|&g| (g * 257.0).round().clamp(0.0, 65535.0) as u16)
-                .collect();
-            let buf: ImageBuffer<Luma<u16>, _> = ImageBuffer::from_raw(w as u32, h as u32, px).expect("h × w pixels");
-            buf.write_to(&mut Cursor::new(&mut bytes), ImageFormat::Png)
-        }
-    };
-    encoded.map_err(|e| Error::Io {
-        path: path.to_path_buf(),
-        source: std::io::Error::other(e),
-    })?;
+                .collect(),
+        ),
+    }
+}
+
+/// Encodes `w × h` grey samples (8 or 16 bits) as PNG and writes them atomically.
+fn write_grey_png<T>(path: &Path, w: usize, h: usize, px: Vec<T>) -> Result<()>
+where
+    T: image::Primitive,
+    Luma<T>: image::Pixel<Subpixel = T> + image::PixelWithColorType,
+    [T]: image::EncodableLayout,
+{
+    let buf: ImageBuffer<Luma<T>, Vec<T>> = ImageBuffer::from_raw(w as u32, h as u32, px).expect("h × w pixels");
+    let mut bytes = Vec::new();
+    buf.write_to(&mut Cursor::new(&mut bytes), ImageFormat::Png)
+        .map_err(|e| Error::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        })?;
     write_bytes_atomic(path, &bytes)
+}
+
+/// Reads a label image (a mask): every distinct pixel value is one label, 0 the background.
+/// Grey files give their sample values (8 or 16 bits); colour files (RGB, palette) give
+/// `r·2¹⁶ + g·2⁸ + b`, so that each colour of a palette mask is its own label; alpha is
+/// ignored.
+pub fn read_labels(path: &Path) -> Result<Array2<u32>> {
+    let reader = ImageReader::open(path)
+        .map_err(|e| Error::io(path, e))?
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?;
+    let img = reader.decode().map_err(|e| Error::Decode {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let values: Vec<u32> = match img {
+        DynamicImage::ImageLuma8(b) => b.into_raw().into_iter().map(u32::from).collect(),
+        DynamicImage::ImageLumaA8(b) => b.pixels().map(|p| u32::from(p.0[0])).collect(),
+        DynamicImage::ImageLuma16(b) => b.into_raw().into_iter().map(u32::from).collect(),
+        DynamicImage::ImageLumaA16(b) => b.pixels().map(|p| u32::from(p.0[0])).collect(),
+        other => other
+            .to_rgb8()
+            .pixels()
+            .map(|p| (u32::from(p.0[0]) << 16) | (u32::from(p.0[1]) << 8) | u32::from(p.0[2]))
+            .collect(),
+    };
+    Ok(Array2::from_shape_vec((h, w), values).expect("h × w pixels"))
+}
+
+/// Writes a label image as a grey PNG, atomically: 8 bits when every label is below 256,
+/// otherwise 16 bits (labels above 65535 are clamped).
+pub fn write_label_png(path: &Path, labels: &Array2<u32>) -> Result<()> {
+    let (h, w) = labels.dim();
+    if labels.iter().all(|&l| l < 256) {
+        write_grey_png(path, w, h, labels.iter().map(|&l| l as u8).collect())
+    } else {
+        write_grey_png(path, w, h, labels.iter().map(|&l| l.min(65535) as u16).collect())
+    }
 }
 
 /// Writes an `H × W × 3` RGB picture (8 bits per channel) as PNG, atomically.

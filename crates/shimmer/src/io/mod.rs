@@ -18,10 +18,12 @@ mod video;
 
 pub use atomic::{write_atomic, write_bytes_atomic};
 pub use error::Error;
-pub use image_file::{read_image, write_png, write_rgb_png, BitDepth, ImageFile};
+pub use image_file::{read_image, read_labels, write_label_png, write_png, write_rgb_png, BitDepth, ImageFile};
 pub use natsort::natural_cmp;
 pub use output::prepare_out_dir;
-pub use sequence::{Crop, FrameRange, ReadOptions, Sequence, SequenceInfo, SourceKind, IMAGE_EXTENSIONS};
+pub use sequence::{
+    read_label_folder, Crop, FrameRange, ReadOptions, Sequence, SequenceInfo, SourceKind, IMAGE_EXTENSIONS,
+};
 pub use video::{ffmpeg_available, VIDEO_EXTENSIONS};
 
 /// Shorthand for results of this module.

@@ -388,6 +388,53 @@ impl Sequence {
     }
 }
 
+/// The label images (masks) of a folder, one per frame, selected, cropped and scaled as `opts`
+/// says for the frames they annotate: labels are read by [`super::read_labels`] and
+/// downscaled by nearest neighbour (labels are not averaged).
+pub fn read_label_folder(dir: &Path, opts: &ReadOptions) -> Result<Vec<Array2<u32>>> {
+    let unscaled = ReadOptions { scale: 1.0, ..*opts };
+    let seq = Sequence::open(dir, &unscaled)?;
+    if seq.files().is_empty() {
+        return Err(Error::BadOption {
+            path: dir.to_path_buf(),
+            reason: "masks must be a folder of PNG/TIFF images".into(),
+        });
+    }
+    let (h, w) = seq.dim();
+    let out = (scaled(w, opts.scale), scaled(h, opts.scale));
+    seq.files()
+        .iter()
+        .map(|f| {
+            let l = super::read_labels(f)?;
+            let (fh, fw) = l.dim();
+            if (fw, fh) != seq.file_dim {
+                return Err(Error::SizeMismatch {
+                    path: f.clone(),
+                    first: seq.files()[0].clone(),
+                    expected_w: seq.file_dim.0,
+                    expected_h: seq.file_dim.1,
+                    found_w: fw,
+                    found_h: fh,
+                });
+            }
+            let l = match opts.crop {
+                Some(c) => l.slice(s![c.y..c.y + c.h, c.x..c.x + c.w]).to_owned(),
+                None => l,
+            };
+            Ok(if out == (w, h) {
+                l
+            } else {
+                // Nearest neighbour: output pixel centre (c + 0.5)·w/W − 0.5, rounded.
+                Array2::from_shape_fn((out.1, out.0), |(r, c)| {
+                    let src =
+                        |i: usize, n: usize, m: usize| (((i as f64 + 0.5) * n as f64 / m as f64) as usize).min(n - 1);
+                    l[[src(r, h, out.1), src(c, w, out.0)]]
+                })
+            })
+        })
+        .collect()
+}
+
 fn scaled(n: usize, f: f64) -> usize {
     ((n as f64 * f).round() as usize).max(1)
 }
@@ -526,6 +573,36 @@ mod tests {
             write_png(&dir.path().join(format!("f{k}.png")), &img, BitDepth::Eight).unwrap();
         }
         dir
+    }
+
+    #[test]
+    fn label_folders_select_crop_and_scale_by_nearest_neighbour() {
+        // Three 6 × 4 (w × h) masks; frame k has label k + 1 in its left half, 300 (16-bit) in
+        // the right half of the last one.
+        let dir = tempfile::tempdir().unwrap();
+        for k in 0..3u32 {
+            let m = Array2::from_shape_fn((4, 6), |(_, c)| {
+                if c < 3 {
+                    k + 1
+                } else if k == 2 {
+                    300
+                } else {
+                    0
+                }
+            });
+            crate::io::write_label_png(&dir.path().join(format!("{k:05}.png")), &m).unwrap();
+        }
+        let opts = ReadOptions {
+            frames: FrameRange { start: 1, end: None },
+            crop: Some(Crop { x: 1, y: 0, w: 4, h: 4 }),
+            scale: 0.5,
+        };
+        let l = read_label_folder(dir.path(), &opts).unwrap();
+        // Frames 1 and 2, cropped to columns 1..5, halved to 2 × 2 (columns 2 and 4, rows 1 and 3):
+        // nearest neighbour keeps labels whole (no averaged values).
+        assert_eq!(l.len(), 2);
+        assert_eq!(l[0], ndarray::array![[2u32, 0], [2, 0]]);
+        assert_eq!(l[1], ndarray::array![[3u32, 300], [3, 300]]);
     }
 
     #[test]

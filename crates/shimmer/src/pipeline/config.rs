@@ -31,8 +31,11 @@ pub enum TransformChoice {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DecomposeConfig {
-    /// The frame. Default `curvelet3d`: the paper's best (its Table 2: F1 0.59–0.74 against
-    /// 0.29–0.40 for wavelets), and ours on simulated sequences (see `bench/README.md`).
+    /// The frame. Default `curvelet3d`: the paper's best (its tables under figures 9–12:
+    /// per-frame mean F1 0.59–0.74 against 0.29–0.40 for wavelets; these are means of each
+    /// frame's F1, not the pooled F1 that `evaluate` headlines, see
+    /// [`crate::metrics::paper`]), and ours on simulated sequences (`shimmer eval`, tables in
+    /// `docs/choices.md`).
     pub transform: TransformChoice,
     /// Parameters of `wavelet3d`.
     pub wavelet3d: Wavelet3dParams,

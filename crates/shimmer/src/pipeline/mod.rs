@@ -11,9 +11,11 @@
 //! ```
 
 mod config;
+mod masks;
 mod output;
 mod run;
 
 pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
+pub use masks::track_masks;
 pub use output::{PipelineOutput, StageVolumes};
 pub use run::{Error, Pipeline, MIN_FRAMES};

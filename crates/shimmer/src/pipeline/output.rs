@@ -1,4 +1,5 @@
 use crate::core::{Detection, FlowVolume, Track};
+use crate::detect::Threshold;
 
 /// The flow volumes of every stage, each `T × H × W` with `T` = frames − 1.
 #[derive(Debug, Clone)]
@@ -24,6 +25,8 @@ pub struct PipelineOutput {
     pub outliers: Vec<usize>,
     /// The detection threshold `T_i` of each field (px / frame).
     pub thresholds: Vec<f64>,
+    /// Each field's threshold with the statistics it came from (`𝔐_i`, `σ_i`).
+    pub threshold_stats: Vec<Threshold>,
     /// The largest magnitude of each field that detection ran on (px / frame).
     pub peaks: Vec<f32>,
     /// Detections before tracking, by frame.
@@ -32,4 +35,11 @@ pub struct PipelineOutput {
     pub tracks: Vec<Track>,
     /// Wall time per stage, in the order the stages ran: (stage, seconds).
     pub timings: Vec<(String, f64)>,
+}
+
+impl PipelineOutput {
+    /// The volume detection ran on: the cartoon `u`, or `V_c` without a decomposition.
+    pub fn detected_on(&self) -> &FlowVolume {
+        self.volumes.cartoon.as_ref().unwrap_or(&self.volumes.compensated)
+    }
 }

@@ -149,6 +149,7 @@ impl Pipeline {
             },
             outliers,
             thresholds: found.thresholds.iter().map(|t| t.value).collect(),
+            threshold_stats: found.thresholds,
             peaks,
             detections: found.detections,
             tracks,

@@ -2,8 +2,10 @@
 """Peer of crates/shimmer/benches/detect_track.rs: the same detection with SciPy, checked
 against shimmer's detections, and py-motmetrics timed on TUD-Stadtmitte.
 
-Usage: bench/.venv/bin/python bench/detect_track_peer.py OUT_DIR DATA_DIR (bench/detect_track.sh
-runs it). Detection here: pooled mean + k·σ over the window (float64, two-pass per field),
+Usage: bench/.venv-mot/bin/python bench/detect_track_peer.py OUT_DIR DATA_DIR [OUT_DIR_2 ...]
+(bench/detect_track.sh runs it with shimmer's 1-thread run as OUT_DIR and its 2-thread run as
+OUT_DIR_2; every OUT_DIR's rust.json gives a row of the ratios). SciPy and py-motmetrics run on
+one thread. Detection here: pooled mean + k·σ over the window (float64, two-pass per field),
 mask > T, scipy.ndimage binary opening then closing with the same Euclidean disks (erosion
 treats pixels beyond the border as foreground, dilation as background, as imageproc does),
 8-connected labelling, areas / centroids (pixel centres at +0.5) / boxes, area ≥ min_area.
@@ -85,33 +87,56 @@ def median_time(n, f):
 
 def main():
     out, data = sys.argv[1], sys.argv[2]
-    rust = json.load(open(os.path.join(out, "rust.json")))
+    runs = [json.load(open(os.path.join(d, "rust.json"))) for d in [out] + sys.argv[3:]]
+    rust = runs[0]
     t, h, w = rust["shape"]
     mag = np.fromfile(os.path.join(out, "mag.f32"), dtype="<f4").reshape(t, h, w)
-    secs, (thr, dets) = median_time(1, lambda: detect(mag, rust["params"]))
+    secs, (thr, dets) = median_time(3, lambda: detect(mag, rust["params"]))  # median of 3, as shimmer's
     # Agreement with shimmer: thresholds to 1e-9 relative (float64 sums in another order),
     # detections identical (integer areas and boxes; centroids to 1e-9 px).
-    assert np.allclose(thr, rust["thresholds"], rtol=1e-9, atol=0), "thresholds differ"
-    assert len(dets) == len(rust["detections"]), (len(dets), len(rust["detections"]))
-    for a, b in zip(dets, rust["detections"]):
-        assert a["frame"] == b["frame"] and a["area"] == b["area"] and a["bbox"] == b["bbox"], (a, b)
-        assert abs(a["cx"] - b["cx"]) < 1e-9 and abs(a["cy"] - b["cy"]) < 1e-9, (a, b)
-    print(f"scipy.ndimage detect {t}x{h}x{w}: {secs:.3f} s, {len(dets)} detections, identical to shimmer's")
-    res = {"detect_scipy": secs}
+    for r in runs:
+        assert np.allclose(thr, r["thresholds"], rtol=1e-9, atol=0), "thresholds differ"
+        assert len(dets) == len(r["detections"]), (len(dets), len(r["detections"]))
+        for a, b in zip(dets, r["detections"]):
+            assert a["frame"] == b["frame"] and a["area"] == b["area"] and a["bbox"] == b["bbox"], (a, b)
+            assert abs(a["cx"] - b["cx"]) < 1e-9 and abs(a["cy"] - b["cy"]) < 1e-9, (a, b)
+    print(f"scipy.ndimage detect {t}x{h}x{w} (1 thread, median of 3): {secs:.3f} s, {len(dets)} detections, identical to shimmer's")
+    for r in runs:
+        print(f"  shimmer detect_volume, {r['threads']} thread(s): {r['seconds']['detect']:.3f} s: "
+              f"SciPy / shimmer = {secs / r['seconds']['detect']:.2f}×")
+    res = {"detect_scipy": secs, "shimmer": [{"threads": r["threads"], "seconds": r["seconds"]} for r in runs]}
     st = os.path.join(data, "mot_reference", "TUD-Stadtmitte")
     if os.path.isdir(st):
         import motmetrics as mm
 
-        def run():
-            gt = mm.io.loadtxt(os.path.join(st, "gt.txt"))
-            ts = mm.io.loadtxt(os.path.join(st, "test.txt"))
+        paths = os.path.join(st, "gt.txt"), os.path.join(st, "test.txt")
+
+        def load():
+            return mm.io.loadtxt(paths[0]), mm.io.loadtxt(paths[1])
+
+        def score(gt, ts):
             acc = mm.utils.compare_to_groundtruth(gt, ts, "iou", distth=0.5)
             return mm.metrics.create().compute(acc, metrics=mm.metrics.motchallenge_metrics, name="s")
-        secs, s = median_time(3, run)
-        print(f"py-motmetrics TUD-Stadtmitte (load + accumulate + metrics): {secs:.3f} s, "
+
+        # Files already loaded (outside the timer): accumulate + metrics alone.
+        gt, ts = load()
+        secs_loaded, s = median_time(5, lambda: score(gt, ts))
+        # Loading inside the timer.
+        secs_loading, _ = median_time(5, lambda: score(*load()))
+        secs_load_only, _ = median_time(5, load)
+        print(f"py-motmetrics TUD-Stadtmitte (1 thread): accumulate + metrics, files loaded: {secs_loaded:.4f} s; "
+              f"load + accumulate + metrics: {secs_loading:.4f} s (load alone {secs_load_only:.4f} s); "
               f"MOTA {float(s['mota'].iloc[0]):.6f} IDF1 {float(s['idf1'].iloc[0]):.6f}")
-        res["evaluate_py_motmetrics"] = secs
-    json.dump(res, open(os.path.join(out, "peer.json"), "w"))
+        for r in runs:
+            e, el = r["seconds"]["evaluate_stadtmitte"], r["seconds"].get("evaluate_stadtmitte_with_loading")
+            line = f"  shimmer evaluate, {r['threads']} thread(s): files read {e * 1e3:.3f} ms ({secs_loaded / e:.0f}×)"
+            if el:
+                line += f"; reading included {el * 1e3:.3f} ms ({secs_loading / el:.0f}×)"
+            print(line)
+        res["evaluate_py_motmetrics_files_loaded"] = secs_loaded
+        res["evaluate_py_motmetrics_with_loading"] = secs_loading
+        res["py_motmetrics_load_only"] = secs_load_only
+    json.dump(res, open(os.path.join(out, "peer.json"), "w"), indent=1)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 //! `cargo bench -p shimmer --bench detect_track -- OUT_DIR [DATA_DIR]` builds a 100 × 512 × 512
 //! flow volume (residual noise, each component uniform in ±0.3 px, and four moving objects),
 //! times `detect_volume`, `track_detections` and `evaluate` (on TUD-Stadtmitte from DATA_DIR's
-//! `mot_reference`, when present), and writes to OUT_DIR the magnitudes (`mag.f32`, raw
+//! `mot_reference`, when present; with the files already read, and again reading them inside
+//! the timer), on rayon's thread count (`RAYON_NUM_THREADS`; the script runs 1 and 2), and writes to OUT_DIR the magnitudes (`mag.f32`, raw
 //! little-endian `T × H × W`) and `rust.json` (timings, detections), so that the peer script
 //! can check its detections against ours and time the same work.
 
@@ -100,31 +101,39 @@ fn main() {
         track_detections(&found.detections, T, &TrackerParams::default(), None).expect("valid input")
     });
     let stadtmitte = data.join("mot_reference/TUD-Stadtmitte");
-    let t_eval = if stadtmitte.is_dir() {
+    // Scoring timed twice: with both files already read (the timer covers `evaluate` alone),
+    // and reading them inside the timer.
+    let (t_eval, t_eval_loading) = if stadtmitte.is_dir() {
         let gt = read_mot(&stadtmitte.join("gt.txt")).expect("gt.txt");
         let test = read_mot(&stadtmitte.join("test.txt")).expect("test.txt");
         let (t, s) = time(5, || {
             evaluate(&gt.rows, &test.rows, &MotParams::default()).expect("valid")
         });
+        let (t_loading, _) = time(5, || {
+            let gt = read_mot(&stadtmitte.join("gt.txt")).expect("gt.txt");
+            let test = read_mot(&stadtmitte.join("test.txt")).expect("test.txt");
+            evaluate(&gt.rows, &test.rows, &MotParams::default()).expect("valid")
+        });
         println!("evaluate TUD-Stadtmitte: MOTA {:.6} IDF1 {:.6}", s.mot.mota, s.mot.idf1);
-        Some(t)
+        (Some(t), Some(t_loading))
     } else {
-        None
+        (None, None)
     };
     println!(
-        "detect {T}×{H}×{W}: {:.3} s ({} detections, {} threads); track: {:.4} s ({} tracks); evaluate: {}",
+        "detect {T}×{H}×{W}: {:.3} s ({} detections, {} threads); track: {:.4} s ({} tracks); evaluate: {} (files read: {})",
         t_detect,
         found.detections.len(),
         rayon::current_num_threads(),
         t_track,
         tracks.len(),
         t_eval.map_or("skipped".into(), |t| format!("{t:.4} s")),
+        t_eval_loading.map_or("skipped".into(), |t| format!("{t:.4} s")),
     );
     let json = serde_json::json!({
         "shape": [T, H, W],
         "params": params,
         "threads": rayon::current_num_threads(),
-        "seconds": { "detect": t_detect, "track": t_track, "evaluate_stadtmitte": t_eval },
+        "seconds": { "detect": t_detect, "track": t_track, "evaluate_stadtmitte": t_eval, "evaluate_stadtmitte_with_loading": t_eval_loading },
         "tracks": tracks.len(),
         "thresholds": found.thresholds.iter().map(|t| t.value).collect::<Vec<_>>(),
         "detections": found.detections.iter().map(|d| serde_json::json!({

@@ -73,6 +73,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         &crate::detect::Outputs {
             save_stages: false,
             report: true,
+            masks: false,
             title: "demo: courtyard1 (simulated)",
         },
     )?;

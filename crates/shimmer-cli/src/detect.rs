@@ -56,6 +56,10 @@ pub struct Args {
     /// Skip the figures and report.html.
     #[arg(long)]
     pub no_report: bool,
+    /// Also write masks/000001.png …: one label image per frame (0 background, otherwise the
+    /// id of the reported track whose grown region covers the pixel).
+    #[arg(long)]
+    pub masks: bool,
 }
 
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
@@ -174,12 +178,34 @@ pub fn write_results(
     Ok(Some(eval))
 }
 
-/// The scores as JSON: the paper's rates and counts, and the MOT scores.
+/// The scores as JSON: the paper's rates (pooled, per-frame mean, as its tables count) and
+/// counts, and the MOT scores.
 pub fn eval_json(e: &shimmer::metrics::Evaluation) -> serde_json::Value {
     serde_json::json!({
-        "paper": { "rates": e.paper.rates, "counts": e.paper.pooled },
+        "paper": {
+            "rates": e.paper.rates,
+            "counts": e.paper.pooled,
+            "frame_mean": e.paper.frame_mean,
+            "table_mean": e.paper.table_mean,
+        },
         "mot": e.mot,
+        "hota": e.hota,
     })
+}
+
+/// Writes `dir/000001.png …`: the reported tracks' regions, one label image per flow field
+/// ([`shimmer::pipeline::track_masks`]); returns them.
+pub fn write_masks(
+    dir: &Path,
+    out: &PipelineOutput,
+    params: &shimmer::detect::DetectParams,
+) -> anyhow::Result<Vec<ndarray::Array2<u32>>> {
+    let masks = shimmer::pipeline::track_masks(out, params)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create folder", dir.display()))?;
+    for (k, m) in masks.iter().enumerate() {
+        shimmer::io::write_label_png(&dir.join(format!("{:06}.png", k + 1)), m)?;
+    }
+    Ok(masks)
 }
 
 /// What a detection run writes besides its tracks.
@@ -188,6 +214,8 @@ pub struct Outputs<'a> {
     pub save_stages: bool,
     /// Write figures and `report.html`.
     pub report: bool,
+    /// Write `masks/`, the reported tracks' regions as label images.
+    pub masks: bool,
     /// The report's title.
     pub title: &'a str,
 }
@@ -206,6 +234,7 @@ pub fn detect_frames(
     let Outputs {
         save_stages,
         report,
+        masks,
         title,
     } = *outputs;
     let bar = ctx.progress();
@@ -218,6 +247,11 @@ pub fn detect_frames(
         });
     }
     let eval = record.time("write", || write_results(dir, &out, save_stages, truth))?;
+    if masks {
+        record.time("masks", || {
+            write_masks(&dir.join("masks"), &out, &pipeline.config().detect)
+        })?;
+    }
     record.results.insert("tracks".into(), out.tracks.len().into());
     record.results.insert("detections".into(), out.detections.len().into());
     record
@@ -275,6 +309,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         &Outputs {
             save_stages: args.save_stages,
             report: !args.no_report,
+            masks: args.masks,
             title: &title,
         },
     )?;

@@ -103,6 +103,18 @@ fn num(x: f64) -> String {
     }
 }
 
+/// The paper's five ratios as a row of the text table (F1, FDR, PPV, ACC, FNR).
+fn rates_row(r: &shimmer::metrics::Rates) -> String {
+    format!(
+        "| {:<6} | {:<6} | {:<6} | {:<6} | {:<6} |",
+        num(r.f1),
+        num(r.fdr),
+        num(r.ppv),
+        num(r.acc),
+        num(r.fnr)
+    )
+}
+
 fn text_report(args: &Args, s: &Evaluation) -> String {
     let (p, r, m) = (&s.paper.pooled, &s.paper.rates, &s.mot);
     let mut out = String::new();
@@ -118,14 +130,7 @@ fn text_report(args: &Args, s: &Evaluation) -> String {
     ));
     line("| F1     | FDR    | PPV    | ACC    | FNR    |".into());
     line("| ------ | ------ | ------ | ------ | ------ |".into());
-    line(format!(
-        "| {:<6} | {:<6} | {:<6} | {:<6} | {:<6} |",
-        num(r.f1),
-        num(r.fdr),
-        num(r.ppv),
-        num(r.acc),
-        num(r.fnr)
-    ));
+    line(rates_row(r));
     let dropped = if p.dropped > 0 {
         format!(" ({} predictions dropped in don't-care regions)", p.dropped)
     } else {
@@ -135,6 +140,17 @@ fn text_report(args: &Args, s: &Evaluation) -> String {
         "TP {}  FP {}  FN {}{dropped}",
         p.true_positives, p.false_positives, p.false_negatives
     ));
+    line(String::new());
+    for (what, m) in [
+        ("Per-frame means (the paper's convention)", &s.paper.frame_mean),
+        (
+            "As the paper's tables count (a wrong prediction is no miss)",
+            &s.paper.table_mean,
+        ),
+    ] {
+        line(format!("{what}, over {} frames", m.frames));
+        line(rates_row(&m.rates));
+    }
     line(String::new());
     line(format!(
         "CLEAR-MOT and identity scores (IoU ≥ {}, don't-care rows: {})",
@@ -159,6 +175,22 @@ fn text_report(args: &Args, s: &Evaluation) -> String {
         m.mostly_tracked,
         m.partially_tracked,
         m.mostly_lost
+    ));
+    let h = &s.hota;
+    line(String::new());
+    line("HOTA (trackeval 1.3.0, every row, box IoU, means over α = 0.05 … 0.95)".into());
+    line("| HOTA   | DetA   | AssA   | LocA   | DetRe  | DetPr  | AssRe  | AssPr  |".into());
+    line("| ------ | ------ | ------ | ------ | ------ | ------ | ------ | ------ |".into());
+    line(format!(
+        "| {:<6} | {:<6} | {:<6} | {:<6} | {:<6} | {:<6} | {:<6} | {:<6} |",
+        num(h.hota),
+        num(h.det_a),
+        num(h.ass_a),
+        num(h.loc_a),
+        num(h.det_re),
+        num(h.det_pr),
+        num(h.ass_re),
+        num(h.ass_pr)
     ));
     line(format!(
         "{} objects, {} ground-truth boxes, {} predicted boxes, {} frames; MOTP is 1 − IoU (lower is better)",

@@ -249,24 +249,10 @@ pub fn write_figures(
         caption: "Compensated flow as arrows".into(),
     });
 
-    // All tracks over one frame.
-    let all = Annotation {
-        tracks: out
-            .tracks
-            .iter()
-            .filter_map(|t| {
-                let last = t.states.last()?;
-                Some(TrackMark {
-                    id: t.id,
-                    bbox: last.bbox,
-                    trail: t.states.iter().map(|s| s.bbox.centre()).collect(),
-                })
-            })
-            .collect(),
-        truth: Vec::new(),
-        caption: Some(format!("{} track(s)", out.tracks.len())),
-    };
-    save_png(&dir.join("figures/tracks.png"), &annotate_frame(&frames[0], &all))?;
+    save_png(
+        &dir.join("figures/tracks.png"),
+        &tracks_overview(&frames[0], &out.tracks),
+    )?;
     figures.push(Figure {
         path: "figures/tracks.png".into(),
         caption: "Every reported track: its whole path and its last box, over the first frame".into(),
@@ -330,4 +316,26 @@ pub fn write_mp4(path: &Path, frames: &[RgbImage]) -> anyhow::Result<()> {
     }
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))?;
     Ok(())
+}
+
+/// Every reported track over one frame: its whole path and its last box.
+pub fn tracks_overview(frame: &Image, tracks: &[Track]) -> RgbImage {
+    annotate_frame(
+        frame,
+        &Annotation {
+            tracks: tracks
+                .iter()
+                .filter_map(|t| {
+                    let last = t.states.last()?;
+                    Some(TrackMark {
+                        id: t.id,
+                        bbox: last.bbox,
+                        trail: t.states.iter().map(|s| s.bbox.centre()).collect(),
+                    })
+                })
+                .collect(),
+            truth: Vec::new(),
+            caption: Some(format!("{} track(s)", tracks.len())),
+        },
+    )
 }

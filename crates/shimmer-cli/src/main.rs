@@ -11,6 +11,7 @@ mod compare;
 mod decompose;
 mod demo;
 mod detect;
+mod eval;
 mod evaluate;
 mod figures;
 mod flow;
@@ -29,6 +30,7 @@ Examples:
   shimmer info clip/                             frames, size and bit depth of a folder of frames
   shimmer info street.mp4 --json                 the same for a video, as JSON
   shimmer evaluate --truth gt.txt --pred t.txt   scores of tracks against ground truth
+  shimmer eval eval/heldout.toml --out h/        the pipeline on every case of a manifest
   shimmer annotate clip/ --out gt.txt            make ground truth in a browser
   shimmer flow clip/ --out run --color           optical flow (TV-L1) with colour pictures
   shimmer flow-error --truth gt.flo run/flow/000001.flo   endpoint and angular error
@@ -61,6 +63,9 @@ enum Command {
     /// Compare decompositions (cartoon of wavelets/curvelets vs. the compensated flow) on a clip.
     #[command(after_help = compare::EXAMPLES)]
     Compare(compare::Args),
+    /// Run the pipeline on every case of a manifest (tune and held-out splits) and score it.
+    #[command(after_help = eval::EXAMPLES)]
+    Eval(eval::Args),
     /// Score predicted boxes or tracks against ground truth (paper scores, CLEAR-MOT, IDF1).
     #[command(after_help = evaluate::EXAMPLES)]
     Evaluate(evaluate::Args),
@@ -95,6 +100,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => demo::run(&ctx, args),
         Command::Detect(args) => detect::run(&ctx, args),
         Command::Compare(args) => compare::run(&ctx, args),
+        Command::Eval(args) => eval::run(&ctx, args),
         Command::Evaluate(args) => evaluate::run(&ctx, args),
         Command::Flow(args) => flow::run(&ctx, args),
         Command::FlowError(args) => flow_error::run(&ctx, args),

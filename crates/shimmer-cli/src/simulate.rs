@@ -240,11 +240,19 @@ pub struct TurbulenceCmd {
 /// `shimmer simulate scene` options.
 #[derive(clap::Args, Debug)]
 pub struct SceneCmd {
+    #[command(flatten)]
+    pub out: OutArgs,
+    #[command(flatten)]
+    pub scene: SceneOptions,
+}
+
+/// What `simulate scene` simulates (every option but `--out`; `shimmer eval` manifests take
+/// the same options by their long names).
+#[derive(clap::Args, Debug)]
+pub struct SceneOptions {
     /// The preset: tiny, courtyard1 … courtyard4, field1 … field5 (the paper's Table 1 shapes).
     #[arg(long, value_name = "NAME", default_value = "courtyard1")]
     pub preset: String,
-    #[command(flatten)]
-    pub out: OutArgs,
     /// Frame size: WxH or N for N×N pixels (a wider or narrower field of view: object size,
     /// speeds and turbulence stay in pixels).
     #[arg(long, value_name = "WxH", allow_hyphen_values = true)]
@@ -325,7 +333,7 @@ fn flag_of(name: &str) -> &str {
 }
 
 /// A simulator error as bad input (exit code 2), naming the flag.
-fn sim_error(e: simulate::Error) -> anyhow::Error {
+pub fn sim_error(e: simulate::Error) -> anyhow::Error {
     match &e {
         simulate::Error::InvalidParameter { name, value, reason } => {
             bad_input(format!("{} {value}: {reason}", flag_of(name)))
@@ -354,7 +362,7 @@ fn parse_pair(flag: &str, s: &str) -> anyhow::Result<(f64, f64)> {
 }
 
 /// The scene parameters the options ask for (the preset with its overrides applied).
-pub fn scene_params(a: &SceneCmd) -> anyhow::Result<SceneParams> {
+pub fn scene_params(a: &SceneOptions) -> anyhow::Result<SceneParams> {
     let mut p = simulate::preset(&a.preset).map_err(|e| bad_input(format!("--preset: {e}")))?;
     if let Some(s) = &a.size {
         let (w, h) = parse_pair("--size", s)?;
@@ -402,10 +410,11 @@ pub fn scene_params(a: &SceneCmd) -> anyhow::Result<SceneParams> {
     Ok(p)
 }
 
-fn run_scene(ctx: &Context, a: SceneCmd) -> anyhow::Result<()> {
-    let params = scene_params(&a)?;
+fn run_scene(ctx: &Context, cmd: SceneCmd) -> anyhow::Result<()> {
+    let a = &cmd.scene;
+    let params = scene_params(a)?;
     let renderer = SceneRenderer::new(&params).map_err(sim_error)?;
-    let out = a.out.prepare(&[])?;
+    let out = cmd.out.prepare(&[])?;
     let mut record = RunRecord::start(json!({ "preset": a.preset, "scene": &params }));
     if let Some(bg) = &a.background {
         record

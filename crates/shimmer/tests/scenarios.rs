@@ -71,11 +71,13 @@ fn car_shadow_through_simulated_turbulence() {
         out.tracks.len(),
         out.timings
     );
-    // The bound. Measured: F1 0.870, PPV 1.000 (2 tracks); with turbulence seeds 1, 2,
-    // 3 instead of 7: 0.931, 0.960, 0.885, so seed 7 is no lucky draw. Without the region
-    // growing and the motion check (detect.grow_k = 5, track.motion_check = false, the paper's
-    // detector and tracker) 0.687: the car covers 16 % of the frame, too much for 𝔐 + 5σ,
-    // which then keeps only fragments of it, each a false track.
+    // The bound. Measured: F1 0.870, PPV 1.000 (3 tracks; 2 with the paper's threshold
+    // statistics, `detect.statistics = "paper"`, which also gave 0.870); with turbulence seeds
+    // 1, 2, 3 instead of 7 and the paper's statistics: 0.931, 0.960, 0.885, so seed 7 is no
+    // lucky draw. This clip is in the tune split (eval/tune.toml). The paper's detector and
+    // tracker (`eval/paper-detector.toml`: its statistics, no region growing, no motion check)
+    // score 0.687: the car covers 16 % of the frame, too much for 𝔐 + 5σ, which then keeps
+    // only fragments of it, each a false track.
     assert!(r.f1 >= 0.8, "F1 {:.3} < 0.8", r.f1);
 }
 

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::regions::{hysteresis, mask_to_array, regions, Morphology};
-use super::threshold::{thresholds, FieldStats, Threshold};
+use super::threshold::{robust_thresholds, thresholds, FieldStats, Statistics, Threshold};
 use super::{DetectParams, Error};
 use crate::core::{Complex, Detection, FlowVolume, RegionFlow};
 
@@ -57,7 +57,13 @@ impl Detector {
             .enumerate()
             .map(|(i, plane)| FieldStats::of(i, plane))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(thresholds(&stats, self.params.window, self.params.k))
+        Ok(match self.params.statistics {
+            Statistics::Paper => thresholds(&stats, self.params.window, self.params.k),
+            Statistics::Robust => {
+                let planes: Vec<ArrayView2<'_, f32>> = magnitudes.axis_iter(Axis(0)).collect();
+                robust_thresholds(&planes, &stats, self.params.window, self.params.k)
+            }
+        })
     }
 
     /// The lower threshold `𝔐_i + grow_k·σ_i` that regions grow into, when it lies below `T_i`.
@@ -179,7 +185,14 @@ impl Detector {
             .into_par_iter()
             .map(|i| FieldStats::of(i, magnitude(i).view()))
             .collect::<Result<Vec<_>, _>>()?;
-        let th = thresholds(&stats, self.params.window, self.params.k);
+        let th = match self.params.statistics {
+            Statistics::Paper => thresholds(&stats, self.params.window, self.params.k),
+            Statistics::Robust => {
+                let mags: Vec<Array2<f32>> = (0..flows.len()).into_par_iter().map(magnitude).collect();
+                let views: Vec<ArrayView2<'_, f32>> = mags.iter().map(|m| m.view()).collect();
+                robust_thresholds(&views, &stats, self.params.window, self.params.k)
+            }
+        };
         let per_field = (0..flows.len())
             .into_par_iter()
             .map(|i| {

@@ -1,5 +1,6 @@
 use super::*;
 use crate::core::{BBox, Complex, Detection};
+use crate::detect::Statistics;
 use ndarray::Array3;
 
 /// A deterministic generator (64-bit LCG) in [0, 1).
@@ -115,7 +116,10 @@ fn still_fields_give_nothing() {
 fn the_window_starts_short_and_follows_a_change_of_background() {
     // Background noise in [0, 0.5) for 6 fields, then in [0, 2.5), no object. Uniform noise
     // never exceeds its mean + 5σ (its maximum is 1.73σ above the mean), and pooling quiet and
-    // loud fields only raises σ: no detection either way.
+    // loud fields only raises σ: no detection either way. (These are the paper's statistics;
+    // with the robust ones a window holding mostly quiet fields keeps the quiet fields' median
+    // and MAD, so the first loud fields clear it: a sudden rise of the background is detected
+    // until the window holds mostly loud fields.)
     let mut rng = Lcg(3);
     let vol = Array3::from_shape_fn((12, 32, 32), |(i, _, _)| if i < 6 { 0.5 } else { 2.5 } * rng.next());
     let detect = |window| {
@@ -124,6 +128,7 @@ fn the_window_starts_short_and_follows_a_change_of_background() {
             min_area: 1,
             open_radius: 0,
             close_radius: 0,
+            statistics: Statistics::Paper,
             ..DetectParams::default()
         };
         Detector::new(p).unwrap().detect_magnitudes(vol.view()).unwrap()
@@ -183,6 +188,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
     let run = |grow_k| {
         let p = DetectParams {
             grow_k,
+            statistics: Statistics::Paper,
             ..DetectParams::default()
         };
         Detector::new(p).unwrap().detect_magnitudes(vol.view()).unwrap()
@@ -191,11 +197,24 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
     // object, so k = 5 alone finds nothing (an object must cover < 1/26 of the field).
     let paper = run(5.0);
     assert!(paper.detections.is_empty(), "{:?}", paper.detections);
+    // The robust statistics (the default) see through it: the median and MAD are the
+    // background's (0.25 and 0.125 for uniform noise in [0, 0.5)), T ≈ 0.25 + 5·1.4826·0.125
+    // ≈ 1.2, and the whole square is one detection at k = 5 without any growing.
+    let robust = Detector::new(DetectParams {
+        grow_k: 5.0,
+        ..DetectParams::default()
+    })
+    .unwrap()
+    .detect_magnitudes(vol.view())
+    .unwrap();
+    assert_eq!(robust.detections.len(), 1, "{:?}", robust.detections);
+    assert_eq!(robust.detections[0].bbox, BBox::new(30.0, 30.0, 40.0, 40.0));
     // With k = 2.5 for the seeds (T ≈ 4.3, only the 4.5 patch clears it) and growth down to
     // grow_k = 1 (≈ 2.2): the fast patch alone, or the whole object.
     let seeds = Detector::new(DetectParams {
         k: 2.5,
         grow_k: 2.5,
+        statistics: Statistics::Paper,
         ..DetectParams::default()
     })
     .unwrap()
@@ -206,6 +225,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
     let grown = Detector::new(DetectParams {
         k: 2.5,
         grow_k: 1.0,
+        statistics: Statistics::Paper,
         ..DetectParams::default()
     })
     .unwrap()
@@ -229,6 +249,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
     let p = DetectParams {
         k: 2.5,
         grow_k: 1.0,
+        statistics: Statistics::Paper,
         ..DetectParams::default()
     };
     assert_eq!(

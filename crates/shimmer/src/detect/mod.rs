@@ -9,7 +9,11 @@
 //!    and the standard deviation of the magnitude pooled over the `w` fields `i − w + 1 … i`
 //!    (fewer at the start), `k = 5`, `w = 5` in the paper. The paper prints `σ_i` with
 //!    `|·|` in place of the square under the root, a misprint for the standard deviation it
-//!    names: we use `σ² = Σ (‖F‖ − 𝔐)² / (N − 1)` over the `N` pooled pixels;
+//!    names: we use `σ² = Σ (‖F‖ − 𝔐)² / (N − 1)` over the `N` pooled pixels. By default
+//!    (ours, [`DetectParams::statistics`], issue 14) `𝔐_i` is the median of the pooled
+//!    magnitudes and `σ_i = 1.4826 · MAD`: an object inflates the mean and σ with every pixel
+//!    it covers, so a large one stops clearing `𝔐 + 5σ`, while the median and MAD move only
+//!    once it covers half the pixels; `statistics = "paper"` gives the paper's mean and σ;
 //! 3. the mask `‖F‖ > T_i`, opened then closed with disk structuring elements ([`regions`]);
 //! 4. hysteresis (ours, [`DetectParams::grow_k`]): each region of that mask is grown into the
 //!    connected pixels above the lower threshold `𝔐_i + grow_k·σ_i`, opened and closed alike.
@@ -38,14 +42,15 @@ pub mod threshold;
 use serde::{Deserialize, Serialize};
 
 pub use detector::{detect_volume, detect_volume_with, Detector, MotionVolumes, VolumeDetections};
-pub use threshold::Threshold;
+pub use threshold::{Statistics, Threshold};
 
 /// The largest disk radius accepted for opening and closing, in pixels.
 pub const MAX_RADIUS: u8 = 50;
 
-/// Parameters of the detector. `Default` gives the paper's threshold (`k = 5` over `w = 5`
-/// fields); the paper applies an opening and a closing without giving their sizes, and no
-/// minimum area: those defaults are ours.
+/// Parameters of the detector. `Default` gives the paper's `k = 5` over `w = 5` fields, with
+/// robust statistics (median and MAD) in place of its mean and σ (`statistics = "paper"`
+/// restores them); the paper applies an opening and a closing without giving their sizes,
+/// and no minimum area: those defaults are ours.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectParams {
@@ -71,6 +76,11 @@ pub struct DetectParams {
     /// come out whole, e.g. the car of DAVIS `car-shadow` in one region instead of up to six
     /// fragments, while regions stay clear of the residual turbulence around them).
     pub grow_k: f64,
+    /// How `𝔐_i` and `σ_i` are estimated from the pooled magnitudes: `robust` (median and
+    /// 1.4826 · MAD, which an object covering less than half the pooled pixels cannot inflate;
+    /// the default, chosen on the tune split, `docs/choices.md`) or `paper` (mean and standard
+    /// deviation, §4.1).
+    pub statistics: Statistics,
 }
 
 impl Default for DetectParams {
@@ -82,6 +92,7 @@ impl Default for DetectParams {
             close_radius: 2,
             min_area: 10,
             grow_k: 3.0,
+            statistics: Statistics::Robust,
         }
     }
 }

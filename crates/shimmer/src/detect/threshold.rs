@@ -100,6 +100,78 @@ pub fn thresholds(stats: &[FieldStats], window: usize, k: f64) -> Vec<Threshold>
         .collect()
 }
 
+/// How `𝔐_i` and `σ_i` are estimated from the pooled magnitudes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Statistics {
+    /// The mean and the sample standard deviation (the paper's §4.1).
+    Paper,
+    /// The median and `1.4826 · MAD` (the median absolute deviation from the median, scaled
+    /// to equal σ for Gaussian data): statistics that a moving object cannot inflate unless it
+    /// covers half the pooled pixels, where the mean and σ grow with every pixel it covers.
+    /// The default (chosen on the tune split; `docs/choices.md`).
+    #[default]
+    Robust,
+}
+
+/// The scale that makes the median absolute deviation of Gaussian data equal its σ
+/// (`1 / Φ⁻¹(3/4)`).
+pub const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
+
+/// The `⌊n/2⌋`-th smallest of `v` (0-based; the upper median for even `n`), reordering `v`.
+/// `v` must not be empty and hold no NaN (magnitudes are checked finite before).
+fn median(v: &mut [f32]) -> f32 {
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
+/// Robust thresholds ([`Statistics::Robust`]): field `i` pools the magnitudes of fields
+/// `max(0, i + 1 − window) ..= i`; `𝔐_i` is their median and `σ_i = 1.4826 · MAD`. Where the
+/// MAD is 0 (more than half the pooled pixels share one magnitude, e.g. an exactly still
+/// scene), `σ_i` falls back to the pooled standard deviation of `stats`, so that a threshold
+/// never collapses onto the median.
+pub fn robust_thresholds(
+    magnitudes: &[ndarray::ArrayView2<'_, f32>],
+    stats: &[FieldStats],
+    window: usize,
+    k: f64,
+) -> Vec<Threshold> {
+    use rayon::prelude::*;
+    (0..magnitudes.len())
+        .into_par_iter()
+        .map(|i| {
+            let first = (i + 1).saturating_sub(window);
+            let mut pooled: Vec<f32> = magnitudes[first..=i].iter().flat_map(|m| m.iter().copied()).collect();
+            if pooled.is_empty() {
+                return Threshold {
+                    mean: 0.0,
+                    std: 0.0,
+                    value: 0.0,
+                };
+            }
+            let med = median(&mut pooled);
+            for x in pooled.iter_mut() {
+                *x = (*x - med).abs();
+            }
+            let mad = f64::from(median(&mut pooled));
+            let std = if mad > 0.0 {
+                MAD_TO_SIGMA * mad
+            } else {
+                stats[first..=i]
+                    .iter()
+                    .fold(FieldStats::default(), |a, &b| a.merge(b))
+                    .std()
+            };
+            let mean = f64::from(med);
+            Threshold {
+                mean,
+                std,
+                value: mean + k * std,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,5 +238,30 @@ mod tests {
             e.to_string(),
             "detection: flow field 7 has a non-finite magnitude at row 0, column 1"
         );
+    }
+    #[test]
+    fn robust_statistics_ignore_an_object_that_inflates_the_papers() {
+        // 1000 background pixels at magnitudes 0.0, 0.001, … 0.999 (median 0.5, MAD 0.25) and an
+        // object of 200 pixels at 10 px/frame: the mean and σ grow with the object (σ ≈ 3.55, so
+        // 𝔐 + 5σ ≈ 20 lies above the object itself), while the median moves to the (n/2)-th of
+        // 1200 values and the MAD stays near 0.3, so the object clears the robust threshold.
+        let mut v: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
+        v.extend(std::iter::repeat_n(10.0f32, 200));
+        let field = Array2::from_shape_vec((30, 40), v).unwrap();
+        let stats = [FieldStats::of(0, field.view()).unwrap()];
+        let paper = thresholds(&stats, 1, 5.0)[0];
+        let robust = robust_thresholds(&[field.view()], &stats, 1, 5.0)[0];
+        assert!(paper.value > 10.0, "the paper's threshold misses the object: {paper:?}");
+        // Median: the 600th smallest (0-based) of 1200 values, i.e. background value 0.600.
+        assert_eq!(robust.mean, f64::from(0.6f32));
+        assert!(robust.value < 10.0 && robust.value > 1.0, "{robust:?}");
+        // A field where more than half the pixels are 0: the MAD is 0 and σ falls back to the
+        // standard deviation.
+        let mut z = Array2::<f32>::zeros((10, 10));
+        z[[0, 0]] = 1.0;
+        let zs = [FieldStats::of(0, z.view()).unwrap()];
+        let r = robust_thresholds(&[z.view()], &zs, 1, 5.0)[0];
+        assert_eq!(r.mean, 0.0);
+        assert_eq!(r.std, zs[0].std());
     }
 }

@@ -1,6 +1,8 @@
 //! The detector: thresholds, masks and regions for every field of a volume (see
 //! [`crate::detect`]).
 
+use std::borrow::Cow;
+
 use ndarray::{Array2, ArrayView2, ArrayView3, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -181,14 +183,24 @@ impl Detector {
         }
         let data = flows.as_complex();
         let magnitude = |i: usize| data.index_axis(Axis(0), i).mapv(|z| z.norm());
+        // The robust statistics need every field's magnitudes at once: they are computed once
+        // and kept for the statistics and the detection. The paper's need only each field's
+        // summary: each field's magnitudes are made where they are used and dropped.
+        let kept: Option<Vec<Array2<f32>>> = match self.params.statistics {
+            Statistics::Robust => Some((0..flows.len()).into_par_iter().map(magnitude).collect()),
+            Statistics::Paper => None,
+        };
+        let field = |i: usize| match &kept {
+            Some(m) => Cow::Borrowed(&m[i]),
+            None => Cow::Owned(magnitude(i)),
+        };
         let stats = (0..flows.len())
             .into_par_iter()
-            .map(|i| FieldStats::of(i, magnitude(i).view()))
+            .map(|i| FieldStats::of(i, field(i).view()))
             .collect::<Result<Vec<_>, _>>()?;
-        let th = match self.params.statistics {
-            Statistics::Paper => thresholds(&stats, self.params.window, self.params.k),
-            Statistics::Robust => {
-                let mags: Vec<Array2<f32>> = (0..flows.len()).into_par_iter().map(magnitude).collect();
+        let th = match &kept {
+            None => thresholds(&stats, self.params.window, self.params.k),
+            Some(mags) => {
                 let views: Vec<ArrayView2<'_, f32>> = mags.iter().map(|m| m.view()).collect();
                 robust_thresholds(&views, &stats, self.params.window, self.params.k)
             }
@@ -197,7 +209,7 @@ impl Detector {
             .into_par_iter()
             .map(|i| {
                 let planes = motion.map(|m| (m.image.plane(i), m.camera.plane(i)));
-                self.detect_field(i, magnitude(i).view(), &th[i], planes)
+                self.detect_field(i, field(i).view(), &th[i], planes)
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(VolumeDetections {

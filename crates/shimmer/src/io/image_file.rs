@@ -46,16 +46,19 @@ pub struct ImageFile {
 /// Reads one PNG, TIFF or JPEG image as grey levels in `[0, 255]` (16-bit samples divided by
 /// 257, colour turned to Rec. 601 luma, alpha ignored).
 pub fn read_image(path: &Path) -> Result<ImageFile> {
-    let decode_err = |e: image::ImageError| Error::Decode {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    };
+    Ok(to_grey(decode(path)?))
+}
+
+/// Decodes an image file of any format `image` knows, guessed from its content.
+fn decode(path: &Path) -> Result<DynamicImage> {
     let reader = ImageReader::open(path)
         .map_err(|e| Error::io(path, e))?
         .with_guessed_format()
         .map_err(|e| Error::io(path, e))?;
-    let img = reader.decode().map_err(decode_err)?;
-    Ok(to_grey(img))
+    reader.decode().map_err(|e| Error::Decode {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
 }
 
 /// Reads only the header of an image: `(width, height)`.
@@ -141,6 +144,15 @@ where
     [T]: image::EncodableLayout,
 {
     let buf: ImageBuffer<Luma<T>, Vec<T>> = ImageBuffer::from_raw(w as u32, h as u32, px).expect("h × w pixels");
+    write_png_buffer(path, &buf)
+}
+
+/// Encodes an image buffer as PNG and writes it atomically.
+fn write_png_buffer<P>(path: &Path, buf: &ImageBuffer<P, Vec<P::Subpixel>>) -> Result<()>
+where
+    P: image::Pixel + image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+{
     let mut bytes = Vec::new();
     buf.write_to(&mut Cursor::new(&mut bytes), ImageFormat::Png)
         .map_err(|e| Error::Io {
@@ -155,14 +167,7 @@ where
 /// `r·2¹⁶ + g·2⁸ + b`, so that each colour of a palette mask is its own label; alpha is
 /// ignored.
 pub fn read_labels(path: &Path) -> Result<Array2<u32>> {
-    let reader = ImageReader::open(path)
-        .map_err(|e| Error::io(path, e))?
-        .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?;
-    let img = reader.decode().map_err(|e| Error::Decode {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
+    let img = decode(path)?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     let values: Vec<u32> = match img {
         DynamicImage::ImageLuma8(b) => b.into_raw().into_iter().map(u32::from).collect(),
@@ -198,13 +203,7 @@ pub fn write_rgb_png(path: &Path, rgb: &ndarray::Array3<u8>) -> Result<()> {
     assert_eq!(ch, 3, "an RGB picture has 3 channels");
     let px: Vec<u8> = rgb.iter().copied().collect();
     let buf: ImageBuffer<image::Rgb<u8>, _> = ImageBuffer::from_raw(w as u32, h as u32, px).expect("h × w × 3 bytes");
-    let mut bytes = Vec::new();
-    buf.write_to(&mut Cursor::new(&mut bytes), ImageFormat::Png)
-        .map_err(|e| Error::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::other(e),
-        })?;
-    write_bytes_atomic(path, &bytes)
+    write_png_buffer(path, &buf)
 }
 
 #[cfg(test)]

@@ -8,13 +8,13 @@ use clap::ValueEnum;
 use serde::Serialize;
 use shimmer::core::{is_known_flow, Complex, FlowVolume};
 use shimmer::decompose::{
-    decompose, decompose_volume, plan, DecomposeParams, Transform, TransformKind, Wavelet, Wavelet2d1dParams,
-    Wavelet3dParams,
+    decompose_volume, plan, DecomposeParams, Transform, TransformKind, Wavelet, Wavelet2d1dParams, Wavelet3dParams,
 };
 use shimmer::io::flo::{read_flo, read_flo_dimensions, write_flo};
 use shimmer::io::run_record::{InputFingerprint, RunRecord};
 use shimmer::io::{natural_cmp, write_bytes_atomic, write_rgb_png};
 use shimmer::motion::{compensate_volume, repair_outlier_frames, Camera, CameraParams, OutlierParams};
+use shimmer::pipeline::DecomposeConfig;
 use shimmer::viz::colorwheel::{flow_to_rgb, legend};
 
 use crate::common::{bad_input, CameraArg, Context, OutArgs, TransformArg};
@@ -64,8 +64,9 @@ pub struct Args {
     /// Camera-motion model subtracted from the flow.
     #[arg(long, value_enum, default_value_t = CameraArg::Gaussian)]
     pub camera: CameraArg,
-    /// Frame of the cartoon + texture decomposition.
-    #[arg(long, value_enum, default_value_t = TransformArg::Wavelet3d)]
+    /// Frame of the cartoon + texture decomposition (the default is `detect`'s: 3-D
+    /// curvelets, with as many scales as the clip allows).
+    #[arg(long, value_enum, default_value_t = TransformArg::Curvelet3d)]
     pub transform: TransformArg,
     /// Wavelet of the decomposition.
     #[arg(long, value_enum, default_value_t = WaveletArg::Db6)]
@@ -134,20 +135,23 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     Camera::new(h, w, &camera)?;
-    let kind = match args.transform {
-        TransformArg::Wavelet3d => Some(TransformKind::Wavelet3d(Wavelet3dParams {
+    // The pipeline's own choice of frame for this shape (`DecomposeConfig::kind_for`), so
+    // that `decompose` and `detect` plan the same transform, run the same loop
+    // (`decompose_volume`) and treat the borders alike for every shape.
+    let config = DecomposeConfig {
+        transform: args.transform.into(),
+        wavelet3d: Wavelet3dParams {
             wavelet: args.wavelet.into(),
             levels: args.levels,
-        })),
-        TransformArg::Wavelet2d1d => Some(TransformKind::Wavelet2d1d(Wavelet2d1dParams {
+        },
+        wavelet2d1d: Wavelet2d1dParams {
             wavelet: args.wavelet.into(),
             spatial_levels: args.levels,
             temporal_levels: args.time_levels,
-        })),
-        TransformArg::Curvelet2d => Some(TransformKind::Curvelet2d(Default::default())),
-        TransformArg::Curvelet3d => Some(TransformKind::Curvelet3d(Default::default())),
-        TransformArg::None => None,
+        },
+        ..DecomposeConfig::default()
     };
+    let kind = config.kind_for((t, h, w));
     let transform: Option<Box<dyn Transform>> = kind.as_ref().map(|k| plan(k, (t, h, w))).transpose()?;
     let dparams = DecomposeParams {
         lambda: args.lambda,
@@ -236,14 +240,8 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     })?;
 
     if let Some(transform) = transform {
-        // Wavelets on sizes they pad: decompose the zero-padded volume with the orthonormal
-        // plan (fast, ≤ 4 volumes); curvelets: the planned frame as it is.
-        let d = record.time("decompose", || match &kind {
-            Some(k @ (TransformKind::Wavelet3d(_) | TransformKind::Wavelet2d1d(_))) => {
-                decompose_volume(volume, k, &dparams, &progress)
-            }
-            _ => decompose(volume, transform.as_ref(), &dparams, &progress),
-        })?;
+        let kind = kind.as_ref().expect("a transform was planned for it");
+        let d = record.time("decompose", || decompose_volume(volume, kind, &dparams, &progress))?;
         record.results.insert("transform".into(), transform.name().into());
         record.results.insert("iterations".into(), d.iterations.into());
         record

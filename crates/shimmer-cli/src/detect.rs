@@ -286,6 +286,10 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
     let seq: Sequence = args.read.open(&input)?;
     seq.require_frames(shimmer::pipeline::MIN_FRAMES)?;
+    // Every stage's plan for this clip's shape, before any frame is read.
+    pipeline
+        .check(seq.len(), seq.dim())
+        .map_err(|e| bad_input(format!("{}: {e}", input.display())))?;
     let truth = args.truth.as_deref().map(|p| read_truth(p, seq.len())).transpose()?;
     let dir = out_args.prepare(&[&input])?;
 

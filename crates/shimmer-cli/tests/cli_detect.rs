@@ -189,5 +189,18 @@ fn detect_bad_inputs_exit_2_before_writing() {
         frames.join("x").to_str().unwrap(),
     ]);
     assert_bad_input(&out, &["refusing to write into the input folder"]);
+    // A transform that cannot plan for the clip's shape (6 frames: 5 fields, too few for a
+    // db6 level in time) is refused before any frame is read, naming the input.
+    let out = shimmer(&[
+        "detect",
+        frames.to_str().unwrap(),
+        "--frames",
+        "0:6",
+        "--transform",
+        "wavelet3d",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert_bad_input(&out, &["frames", "decomposition", "time axis has 5 samples"]);
     assert!(!run.exists(), "nothing may be written for bad input");
 }

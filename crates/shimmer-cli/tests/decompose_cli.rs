@@ -56,6 +56,8 @@ fn writes_every_stage_and_reports_the_spike_frame() {
         input.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--transform",
+        "wavelet3d",
         "-q",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -106,7 +108,7 @@ fn reads_the_flow_folder_of_a_run_and_writes_beside_it() {
     write_fields(&run.join("flow"), 6, 30, 30, None);
     let r = run.to_str().unwrap();
     // 6 frames are too few for a db6 level in time: wavelet3d refuses, wavelet2d1d works.
-    let o = shimmer(&["decompose", r, "--out", r, "-q"]);
+    let o = shimmer(&["decompose", r, "--out", r, "--transform", "wavelet3d", "-q"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("time axis has 6 samples"), "{}", stderr(&o));
     assert!(
@@ -205,7 +207,7 @@ fn bad_input_exits_2_with_a_named_error() {
         ),
         (vec![g, "--lambda", "0"], "lambda = 0"),
         (vec![g, "--iterations", "0"], "iterations = 0"),
-        (vec![g, "--levels", "0"], "levels = 0"),
+        (vec![g, "--transform", "wavelet3d", "--levels", "0"], "levels = 0"),
         (vec![g, "--kappa=-1"], "--kappa -1"),
         (vec![g, "--color", "--max-flow", "0"], "--max-flow 0"),
         (
@@ -243,4 +245,64 @@ fn curvelets_run_through_the_same_loop() {
     let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(rec["parameters"]["transform"]["kind"], "curvelet2d");
     assert!(read_flo(&out.join("cartoon/000004.flo")).unwrap().dim() == (48, 48));
+}
+
+/// The cartoon of `shimmer decompose` equals the one `detect`'s pipeline makes from the same
+/// flow fields, for the default frame and for wavelets on a shape they pad: one choice of
+/// transform per shape (`DecomposeConfig::kind_for`), one loop (`decompose_volume`), the
+/// same borders.
+#[test]
+fn decompose_and_the_pipeline_make_the_same_cartoon() {
+    use shimmer::core::{FlowVolume, NoProgress};
+    use shimmer::pipeline::{Pipeline, PipelineConfig, TransformChoice};
+
+    let tmp = tempfile::tempdir().unwrap();
+    // 30 fields of 32 × 40: 3-D curvelets with 3 scales by default; wavelet3d pads 30 to 32
+    // in time. 7 fields of 24 × 24: 2-scale curvelets. 4 fields: 2-D curvelets per field.
+    let cases = [
+        ((30, 32, 40), None, "curvelet3d"),
+        ((30, 32, 40), Some("wavelet3d"), "wavelet3d"),
+        ((7, 24, 24), None, "curvelet3d"),
+        ((4, 48, 48), None, "curvelet2d"),
+    ];
+    for (n, ((t, h, w), transform, kind)) in cases.into_iter().enumerate() {
+        let input = tmp.path().join(format!("flows{n}"));
+        write_fields(&input, t, h, w, None);
+        let out = tmp.path().join(format!("dec{n}"));
+        let mut args = vec![
+            "decompose",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+        ];
+        if let Some(tr) = transform {
+            args.extend(["--transform", tr]);
+        }
+        let o = shimmer(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rec: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+        assert_eq!(rec["parameters"]["transform"]["kind"], kind, "case {n}");
+
+        let fields: Vec<Flow> = (0..t)
+            .map(|k| read_flo(&input.join(format!("frame_{}.flo", k + 1))).unwrap())
+            .collect();
+        let mut cfg = PipelineConfig::default();
+        if transform.is_some() {
+            cfg.decompose.transform = TransformChoice::Wavelet3d;
+        }
+        let piped = Pipeline::new(cfg)
+            .unwrap()
+            .run_on_flow(FlowVolume::from_fields(&fields), 0.0, &NoProgress)
+            .unwrap();
+        let cartoon = piped.volumes.cartoon.expect("a decomposition ran");
+        for k in 0..t {
+            let cli = read_flo(&out.join(format!("cartoon/{:06}.flo", k + 1))).unwrap();
+            let lib = cartoon.field(k);
+            // Exactly equal: the same code on the same f32 values, in a fixed order.
+            assert_eq!(cli.u(), lib.u(), "case {n}, field {k}");
+            assert_eq!(cli.v(), lib.v(), "case {n}, field {k}");
+        }
+    }
 }

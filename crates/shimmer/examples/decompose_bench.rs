@@ -122,7 +122,7 @@ fn main() {
         Some("transform") => {
             let (t, h, w, reps) = (arg(&args, 2), arg(&args, 3), arg(&args, 4), arg(&args, 5));
             let f = made_up(t, h, w);
-            let p = plan(&TransformKind::default(), (t, h, w)).unwrap();
+            let p = plan(&TransformKind::Wavelet3d(Wavelet3dParams::default()), (t, h, w)).unwrap();
             let mut c = p.new_coefficients();
             let mut back = Array3::<Complex>::zeros((t, h, w));
             let (mut fwd, mut inv) = (f64::INFINITY, f64::INFINITY);

@@ -11,7 +11,7 @@
 use image::RgbImage;
 use ndarray::{Array2, Array3};
 use shimmer::core::{Complex, Flow, FlowVolume, NoProgress};
-use shimmer::decompose::{decompose, plan, DecomposeParams, TransformKind};
+use shimmer::decompose::{decompose, plan, DecomposeParams, TransformKind, Wavelet3dParams};
 use shimmer::io::write_rgb_png;
 use shimmer::motion::{compensate_volume, repair_outlier_frames, CameraParams, OutlierParams, RigidMotion};
 use shimmer::viz::colorwheel::flow_to_rgb;
@@ -65,7 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let comp = compensate_volume(&mut vc, &CameraParams::default())?;
     let report = repair_outlier_frames(&mut vc, &OutlierParams::default())?;
     println!("outlier frames: {:?}", report.flagged);
-    let transform = plan(&TransformKind::default(), vc.dim())?;
+    let transform = plan(&TransformKind::Wavelet3d(Wavelet3dParams::default()), vc.dim())?;
     let d = decompose(vc.clone(), transform.as_ref(), &DecomposeParams::default(), &NoProgress)?;
     println!("{}: {} iterations", transform.name(), d.iterations);
     let (sv, sc) = (max_mag(&v).min(8.0), max_mag(&vc));

@@ -51,3 +51,44 @@ fn default_pipeline_finds_the_object_and_decomposition_matters() {
         );
     }
 }
+
+/// `Pipeline::check` refuses a shape that some stage cannot plan, and `run` refuses it before
+/// the flow starts.
+#[test]
+fn every_stage_is_planned_for_the_shape_before_any_work() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    struct Watch(AtomicBool);
+    impl shimmer::core::Progress for Watch {
+        fn start(&self, _total: u64, _stage: &str) {
+            self.0.store(true, Ordering::SeqCst);
+        }
+        fn advance(&self, _n: u64) {}
+        fn finish(&self) {}
+    }
+
+    let mut cfg = PipelineConfig::default();
+    cfg.decompose.transform = TransformChoice::Wavelet3d;
+    let p = Pipeline::new(cfg).unwrap();
+    // 6 frames make 5 fields, too few for one db6 level in time.
+    let e = p.check(6, (64, 64)).unwrap_err().to_string();
+    assert!(
+        e.starts_with("decomposition:") && e.contains("time axis has 5 samples"),
+        "{e}"
+    );
+    assert!(p.check(40, (64, 64)).is_ok());
+    let too_small = p.check(40, (12, 64)).unwrap_err().to_string();
+    assert!(too_small.contains("needs at least 16×16"), "{too_small}");
+    assert!(p
+        .check(2, (64, 64))
+        .unwrap_err()
+        .to_string()
+        .contains("needs at least 3"));
+    let frames = vec![shimmer::core::Image::zeros((64, 64)); 6];
+    let watch = Watch(AtomicBool::new(false));
+    assert!(p.run(&frames, &watch).is_err());
+    assert!(
+        !watch.0.load(Ordering::SeqCst),
+        "the flow started before the plan was checked"
+    );
+}

@@ -124,6 +124,21 @@ pub struct TrackState {
     pub velocity: (f64, f64),
     /// Whether a detection was matched to the track in this frame (false: predicted only).
     pub matched: bool,
+    /// The matched detection's centroid and region flow, as the tracker saw them (`None`
+    /// for coasting states and for tracks not made by the tracker, e.g. ground truth): the
+    /// evidence that [`crate::track::filter`] decides on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measurement: Option<Measurement>,
+}
+
+/// What a track state's matched detection measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// The detection's centroid `(x, y)`, pixels.
+    pub centroid: (f64, f64),
+    /// The detection's region flow, when the detector measured it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flow: Option<RegionFlow>,
 }
 
 /// A tracked object: an identifier and its states, in increasing frame order.

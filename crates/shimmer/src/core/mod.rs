@@ -6,7 +6,7 @@ mod geometry;
 mod progress;
 
 pub use flow::{is_known_flow, Flow, FlowVolume, UNKNOWN_FLOW_THRESHOLD};
-pub use geometry::{BBox, Detection, RegionFlow, Track, TrackState};
+pub use geometry::{BBox, Detection, Measurement, RegionFlow, Track, TrackState};
 pub use progress::{NoProgress, Progress};
 
 /// A grey image: row-major `H × W`, grey levels in `[0, 255]`.

@@ -11,11 +11,14 @@ use super::wavelet::{Wavelet2d1d, Wavelet2d1dParams, Wavelet3d, Wavelet3dParams}
 use super::Transform;
 use crate::core::{FlowVolume, Progress};
 
-/// Which frame the decomposition uses, with its parameters.
+/// Which frame the decomposition uses, with its parameters. It has no `Default`: the one
+/// default frame is the pipeline's ([`crate::pipeline::DecomposeConfig`], 3-D curvelets with as
+/// many scales as the clip's shape allows, [`crate::pipeline::DecomposeConfig::kind_for`]),
+/// which `shimmer detect` and `shimmer decompose` both take.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum TransformKind {
-    /// The 3-D DWT over `(t, y, x)` (the paper's wavelet decomposition; the default).
+    /// The 3-D DWT over `(t, y, x)` (the paper's wavelet decomposition).
     Wavelet3d(Wavelet3dParams),
     /// A 2-D DWT per frame ⊗ a 1-D DWT along time (the paper's future work).
     Wavelet2d1d(Wavelet2d1dParams),
@@ -23,12 +26,6 @@ pub enum TransformKind {
     Curvelet2d(Curvelet2dParams),
     /// The 3-D curvelet transform (FDCT via wrapping) over `(t, y, x)`: the paper's method.
     Curvelet3d(Curvelet3dParams),
-}
-
-impl Default for TransformKind {
-    fn default() -> Self {
-        TransformKind::Wavelet3d(Wavelet3dParams::default())
-    }
 }
 
 /// Plans the transform `kind` for `(T, H, W)` volumes, once; the plan is then run on as many

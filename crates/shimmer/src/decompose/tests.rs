@@ -127,7 +127,7 @@ fn cartoon_texture_and_shrunk_part_add_up_to_the_input() {
 #[test]
 fn constant_volume_is_all_cartoon() {
     let shape = (24, 24, 24);
-    let plan = plan(&TransformKind::default(), shape).unwrap();
+    let plan = plan(&TransformKind::Wavelet3d(Wavelet3dParams::default()), shape).unwrap();
     let f = FlowVolume::from_complex(Array3::from_elem(shape, Complex::new(1.5, 1.5)));
     let d = decompose(f.clone(), plan.as_ref(), &DecomposeParams::default(), &NoProgress).unwrap();
     assert_eq!(d.scale, 1.0);
@@ -196,7 +196,7 @@ fn moving_blob_goes_to_cartoon_and_oscillations_to_texture() {
 #[test]
 fn bad_input_is_a_named_error() {
     let shape = (24, 24, 24);
-    let plan = plan(&TransformKind::default(), shape).unwrap();
+    let plan = plan(&TransformKind::Wavelet3d(Wavelet3dParams::default()), shape).unwrap();
     let mut f = FlowVolume::zeros(24, 24, 24);
     f.as_complex_mut()[[3, 4, 5]] = Complex::new(f32::NAN, 0.0);
     let e = decompose(f, plan.as_ref(), &DecomposeParams::default(), &NoProgress).unwrap_err();
@@ -333,7 +333,7 @@ fn decompose_volume_pads_and_crops() {
     let shape = (32, 64, 64);
     let (blob, osc) = blob_and_oscillations(shape);
     let f = FlowVolume::from_complex(&blob + &osc);
-    let kind = TransformKind::default();
+    let kind = TransformKind::Wavelet3d(Wavelet3dParams::default());
     let p = plan(&kind, shape).unwrap();
     let a = decompose(f.clone(), p.as_ref(), &DecomposeParams::default(), &NoProgress).unwrap();
     let b = decompose_volume(f, &kind, &DecomposeParams::default(), &NoProgress).unwrap();

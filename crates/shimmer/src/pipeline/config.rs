@@ -7,7 +7,7 @@ use crate::decompose::{
 use crate::detect::DetectParams;
 use crate::flow::FlowParams;
 use crate::motion::{CameraParams, OutlierParams};
-use crate::track::TrackerParams;
+use crate::track::{FilterParams, TrackerParams};
 
 /// Which frame the decomposition uses; `none` skips it (detection then runs on `V_c`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -97,8 +97,9 @@ impl DecomposeConfig {
 
 /// Every parameter of the pipeline, one section per stage. `Default` is the paper's pipeline:
 /// TV-L1, the Gaussian camera model, outlier frames at κ = 5, the decomposition, a threshold
-/// of 5σ over 5 frames, and a constant-acceleration Kalman tracker. Read from and written to
-/// TOML by `shimmer detect --config` / `--print-config`; unknown keys are errors.
+/// of 5σ over 5 frames, a constant-acceleration Kalman tracker, and our motion check. Read
+/// from and written to TOML by `shimmer detect --config` / `--print-config`; unknown keys are
+/// errors.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PipelineConfig {
@@ -114,6 +115,8 @@ pub struct PipelineConfig {
     pub detect: DetectParams,
     /// Tracking (stage 6).
     pub track: TrackerParams,
+    /// The motion check after the tracker (ours, [`crate::track::filter`]).
+    pub filter: FilterParams,
 }
 
 #[cfg(test)]

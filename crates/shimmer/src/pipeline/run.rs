@@ -61,6 +61,7 @@ impl Pipeline {
         config.decompose.params.validate()?;
         config.detect.validate()?;
         config.track.validate()?;
+        config.filter.validate()?;
         Ok(Pipeline { config })
     }
 
@@ -69,8 +70,47 @@ impl Pipeline {
         &self.config
     }
 
+    /// Checks that every stage can run on a clip of `frames` frames of `h × w` pixels, before
+    /// any work: enough frames, frames large enough for the flow, the camera model planned
+    /// for the size, and the decomposition's transform planned for the `(frames − 1, h, w)`
+    /// flow volume (so that, say, too many wavelet levels or curvelet scales for a short clip
+    /// are refused at once rather than after the flow). [`Pipeline::run`] and
+    /// [`Pipeline::run_on_flow`] call it first; a caller that knows the shape before reading
+    /// the frames should call it then.
+    ///
+    /// # Errors
+    /// The first stage that cannot run on that shape.
+    pub fn check(&self, frames: usize, (h, w): (usize, usize)) -> Result<(), Error> {
+        if frames < MIN_FRAMES {
+            return Err(Error::TooFewFrames {
+                found: frames,
+                needed: MIN_FRAMES,
+            });
+        }
+        flow::check_frame_size(w, h)?;
+        self.check_fields((frames - 1, h, w))
+    }
+
+    /// [`Pipeline::check`] for a flow volume of `(T, H, W)`: stages 2 to 6.
+    fn check_fields(&self, shape: (usize, usize, usize)) -> Result<(), Error> {
+        let (t, h, w) = shape;
+        if t + 1 < MIN_FRAMES {
+            return Err(Error::TooFewFrames {
+                found: t + 1,
+                needed: MIN_FRAMES,
+            });
+        }
+        motion::Camera::new(h, w, &self.config.camera)?;
+        if let Some(kind) = self.config.decompose.kind_for(shape) {
+            decompose::plan(&kind, shape)?;
+        }
+        Ok(())
+    }
+
     /// Runs every stage on `frames` (at least [`MIN_FRAMES`], all of one size).
     pub fn run(&self, frames: &[Image], progress: &dyn Progress) -> Result<PipelineOutput, Error> {
+        let dim = frames.first().map_or((0, 0), Image::dim);
+        self.check(frames.len(), dim)?;
         let flows = self.flow(frames, progress)?;
         self.run_on_flow(flows.0, flows.1, progress)
     }
@@ -97,6 +137,7 @@ impl Pipeline {
         flow_seconds: f64,
         progress: &dyn Progress,
     ) -> Result<PipelineOutput, Error> {
+        self.check_fields(flow.dim())?;
         let cfg = &self.config;
         let mut timings = vec![("flow".to_string(), flow_seconds)];
         let mut timed = |name: &str, t: Instant| timings.push((name.to_string(), t.elapsed().as_secs_f64()));
@@ -114,8 +155,8 @@ impl Pipeline {
         let (cartoon, texture) = match cfg.decompose.kind_for(compensated.dim()) {
             None => (None, None),
             Some(kind) => {
-                let plan = decompose::plan(&kind, compensated.dim())?;
-                let d = decompose::decompose(compensated.clone(), plan.as_ref(), &cfg.decompose.params, progress)?;
+                // The same loop and borders as `shimmer decompose` (`decompose_volume`).
+                let d = decompose::decompose_volume(compensated.clone(), &kind, &cfg.decompose.params, progress)?;
                 progress.finish();
                 (Some(d.cartoon), Some(d.texture))
             }
@@ -138,6 +179,10 @@ impl Pipeline {
         let camera_motion: Option<&dyn track::CameraMotion> = cfg.track.camera_aware.then_some(&camera as _);
         let tracks = track::track_detections(&found.detections, on.len(), &cfg.track, camera_motion)?;
         timed("track", t);
+
+        let t = Instant::now();
+        let tracks = track::motion_check(tracks, &cfg.filter)?;
+        timed("filter", t);
 
         Ok(PipelineOutput {
             volumes: StageVolumes {

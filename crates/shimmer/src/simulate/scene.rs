@@ -577,6 +577,7 @@ pub fn tracks_from_boxes(objects: &[ObjectPath], boxes: &[Vec<ObjectBox>]) -> Ve
                         position: (c[0], c[1]),
                         velocity: (q[0] - p[0], q[1] - p[1]),
                         matched: true,
+                        measurement: None,
                     }
                 })
                 .collect();

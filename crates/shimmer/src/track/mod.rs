@@ -15,22 +15,9 @@
 //!   frames running; a tentative track that misses a frame is dropped. A confirmed track
 //!   survives up to [`TrackerParams::max_misses`] frames running without a match and is
 //!   ended at the next miss.
-//! - **Motion check** (ours, [`TrackerParams::motion_check`]): when the detections carry
-//!   their region's mean optical flow `V̄` and camera flow `M̄` ([`crate::core::RegionFlow`]),
-//!   a track is reported only if its movement is explained by *carried by the optical flow*
-//!   rather than by *staying with the scene*. The centroid of a set of pixels carried
-//!   by a flow moves by the flow's mean over the set, so over the track's matched detections
-//!   `D = Σ Δc` (centroid displacements) is compared with `A = Σ V̄·g` (an object) and
-//!   `B = Σ M̄·g` (a static scene point: turbulence, a flow error, a shadow of the camera
-//!   model), `g` the frames between two matches. A confirmed track is reported when, over its
-//!   whole life (decided when it ends, so that a long false track cannot pass on a lucky
-//!   prefix): the two predictions lie [`TrackerParams::motion_check_travel`] pixels apart
-//!   (`|A − B| = |Σ V̄_c·g|`); `D − B` projects on `A − B` at least a fifth of the way (it
-//!   moved the way its relative flow points; a fifth, because a temporally smoothed cartoon
-//!   makes regions lag behind their object); and `|A − B| ≥ ¾ Σ |V̄_c|·g` (the relative motion
-//!   keeps one direction). Real turbulence makes exactly the tracks this drops: patches whose
-//!   flow points one way, or flips, while they stay where they are. Identifiers are renumbered
-//!   without the gaps of the dropped tracks.
+//! - **Motion check** (ours): a stage of its own after the tracker, [`filter`], which keeps
+//!   a confirmed track only if its detections moved with their optical flow rather than with
+//!   the scene.
 //! - Only confirmed tracks are reported, from their first detection on (the tentative frames
 //!   included), each state with the matched detection's box. Identifiers are given in the
 //!   order tracks are confirmed, from 1.
@@ -43,12 +30,14 @@
 //! input gives the same tracks.
 
 mod assign;
+pub mod filter;
 mod kalman;
 mod tracker;
 
 use serde::{Deserialize, Serialize};
 
 pub use assign::assign;
+pub use filter::{motion_check, FilterParams};
 pub use tracker::{track_detections, Tracker};
 
 use crate::core::{Flow, FlowVolume};
@@ -110,16 +99,6 @@ pub struct TrackerParams {
     /// (states with `matched = false`, the last box moved to the predicted position).
     /// Default false: only matched frames are reported.
     pub report_coasting: bool,
-    /// The motion check of the module docs: report a confirmed track only if its detections
-    /// moved with their optical flow rather than with the scene. Tracks whose detections carry
-    /// no [`crate::core::RegionFlow`] are reported on `min_hits` alone. Default true (ours:
-    /// it removes the tracks real turbulence makes on still scenes, see `docs/choices.md`).
-    pub motion_check: bool,
-    /// How far apart, in pixels, the two hypotheses of the motion check must predict the
-    /// track's displacement (`|Σ V̄_c·g|`) before the check decides. Finite, ≥ 0. Default
-    /// 4 px (ours: twice the centroid noise `measurement_noise`, so that the jitter of a
-    /// thresholded blob cannot decide alone).
-    pub motion_check_travel: f64,
 }
 
 impl Default for TrackerParams {
@@ -137,8 +116,6 @@ impl Default for TrackerParams {
             initial_acceleration_std: 1.0,
             camera_aware: false,
             report_coasting: false,
-            motion_check: true,
-            motion_check_travel: 4.0,
         }
     }
 }
@@ -163,7 +140,6 @@ impl TrackerParams {
             ("position_noise", self.position_noise),
             ("velocity_noise", self.velocity_noise),
             ("acceleration_noise", self.acceleration_noise),
-            ("motion_check_travel", self.motion_check_travel),
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
@@ -260,6 +236,15 @@ pub enum Error {
         value: String,
         /// The valid range.
         reason: &'static str,
+    },
+    /// A track that [`filter::motion_check`] cannot decide on: a matched state without its
+    /// detection's region flow (the detector was not given the flows to measure it).
+    #[error("motion check: track {id} has no region flow in frame {frame}; the detector must measure region flows (or set filter.motion_check = false)")]
+    NoRegionFlow {
+        /// The track.
+        id: u64,
+        /// The 0-based frame of the state.
+        frame: usize,
     },
     /// Frames given to [`Tracker::step`] out of order.
     #[error("tracker: frame {frame} follows frame {previous}; frames must be consecutive")]

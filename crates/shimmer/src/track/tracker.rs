@@ -3,7 +3,7 @@
 
 use super::kalman::{Kalman, Noise};
 use super::{assign, CameraMotion, Error, TrackerParams};
-use crate::core::{BBox, Detection, RegionFlow, Track, TrackState};
+use crate::core::{BBox, Detection, Measurement, Track, TrackState};
 
 /// A track being followed.
 #[derive(Debug, Clone)]
@@ -19,73 +19,6 @@ struct Live {
     states: Vec<TrackState>,
     /// The last matched box.
     last_box: BBox,
-    /// The evidence of the motion check.
-    motion: MotionEvidence,
-}
-
-/// The sums of the motion check (module docs of [`crate::track`]) over a track's matches.
-#[derive(Debug, Clone, Copy)]
-struct MotionEvidence {
-    /// The last match: frame, centroid and region flow (`None`: not measured, the check
-    /// does not apply to this track).
-    last: (usize, (f64, f64), Option<RegionFlow>),
-    /// `D = Σ Δc`.
-    moved: (f64, f64),
-    /// `A = Σ V̄·g`.
-    carried: (f64, f64),
-    /// `B = Σ M̄·g`.
-    scene: (f64, f64),
-    /// `Σ |V̄ − M̄|·g`, the path length of the relative motion.
-    path: f64,
-}
-
-impl MotionEvidence {
-    fn new(d: &Detection) -> Self {
-        MotionEvidence {
-            last: (d.frame, d.centroid, d.flow),
-            moved: (0.0, 0.0),
-            carried: (0.0, 0.0),
-            scene: (0.0, 0.0),
-            path: 0.0,
-        }
-    }
-
-    /// Adds the step from the last match to `d`; a detection without region flow ends the
-    /// check for this track.
-    fn add(&mut self, d: &Detection) {
-        let (frame, c, flow) = self.last;
-        let measured = flow.filter(|_| d.flow.is_some());
-        if let Some(f) = measured {
-            let g = (d.frame - frame) as f64;
-            self.moved.0 += d.centroid.0 - c.0;
-            self.moved.1 += d.centroid.1 - c.1;
-            self.carried.0 += f.image.0 * g;
-            self.carried.1 += f.image.1 * g;
-            self.scene.0 += f.camera.0 * g;
-            self.scene.1 += f.camera.1 * g;
-            self.path += (f.image.0 - f.camera.0).hypot(f.image.1 - f.camera.1) * g;
-        }
-        self.last = (d.frame, d.centroid, measured.and(d.flow));
-    }
-
-    /// Whether the track is reported: the check does not apply, or it decides for an object
-    /// (module docs of [`crate::track`]).
-    fn passes(&self, travel: f64) -> bool {
-        if self.last.2.is_none() {
-            return true;
-        }
-        // The separating axis A − B (the summed compensated flow) and the displacement
-        // relative to the scene hypothesis, D − B.
-        let ab = (self.carried.0 - self.scene.0, self.carried.1 - self.scene.1);
-        let db = (self.moved.0 - self.scene.0, self.moved.1 - self.scene.1);
-        let apart2 = ab.0 * ab.0 + ab.1 * ab.1;
-        let apart = apart2.sqrt();
-        apart >= travel
-            // Moved the way the relative flow points, at least a fifth of the way.
-            && db.0 * ab.0 + db.1 * ab.1 >= 0.2 * apart2
-            // A consistent direction: the net relative motion is at least ¾ of its path.
-            && apart >= 0.75 * self.path
-    }
 }
 
 /// A multi-object tracker, fed one frame of detections at a time.
@@ -232,9 +165,8 @@ impl Tracker {
                 misses: 0,
                 states: Vec::new(),
                 last_box: d.bbox,
-                motion: MotionEvidence::new(d),
             };
-            t.states.push(state(frame, d.bbox, &t.filter, true));
+            t.states.push(state(frame, d.bbox, &t.filter, Some(d)));
             if self.params.min_hits <= 1 {
                 t.id = Some(self.take_id());
             }
@@ -254,8 +186,7 @@ impl Tracker {
         t.hits += 1;
         t.misses = 0;
         t.last_box = d.bbox;
-        t.motion.add(d);
-        t.states.push(state(frame, d.bbox, &t.filter, true));
+        t.states.push(state(frame, d.bbox, &t.filter, Some(d)));
         if t.id.is_none() && t.hits >= self.params.min_hits {
             t.id = Some(self.take_id());
         }
@@ -267,19 +198,16 @@ impl Tracker {
         t.misses += 1;
         let id = t.id?; // a tentative track is dropped at its first miss
         if t.misses > self.params.max_misses {
-            self.end(id, t.states, &t.motion);
+            self.end(id, t.states);
             return None;
         }
         let (x, y) = t.filter.position();
         let b = BBox::centred(x, y, t.last_box.width, t.last_box.height);
-        t.states.push(state(frame, b, &t.filter, false));
+        t.states.push(state(frame, b, &t.filter, None));
         Some(t)
     }
 
-    fn end(&mut self, id: u64, mut states: Vec<TrackState>, motion: &MotionEvidence) {
-        if self.params.motion_check && !motion.passes(self.params.motion_check_travel) {
-            return;
-        }
+    fn end(&mut self, id: u64, mut states: Vec<TrackState>) {
         // Coasting states after the last match are never reported; between matches only on
         // request.
         while states.last().is_some_and(|s| !s.matched) {
@@ -295,26 +223,27 @@ impl Tracker {
     pub fn finish(mut self) -> Vec<Track> {
         for t in std::mem::take(&mut self.live) {
             if let Some(id) = t.id {
-                self.end(id, t.states, &t.motion);
+                self.end(id, t.states);
             }
         }
-        // Identifiers in the order of confirmation, from 1, without the gaps of the tracks
-        // the motion check dropped.
+        // Identifiers in the order of confirmation, from 1.
         self.done.sort_by_key(|t| t.id);
-        for (t, id) in self.done.iter_mut().zip(1..) {
-            t.id = id;
-        }
         self.done
     }
 }
 
-fn state(frame: usize, bbox: BBox, filter: &Kalman, matched: bool) -> TrackState {
+/// The state in `frame`: matched to `detection`, or coasting.
+fn state(frame: usize, bbox: BBox, filter: &Kalman, detection: Option<&Detection>) -> TrackState {
     TrackState {
         frame,
         bbox,
         position: filter.position(),
         velocity: filter.velocity(),
-        matched,
+        matched: detection.is_some(),
+        measurement: detection.map(|d| Measurement {
+            centroid: d.centroid,
+            flow: d.flow,
+        }),
     }
 }
 

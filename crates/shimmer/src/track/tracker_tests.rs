@@ -253,97 +253,36 @@ fn bad_frames_are_errors() {
     ));
 }
 
-/// A detection carrying its region's mean optical flow `image` and camera flow `camera`.
-fn det_flow(frame: usize, x: f64, y: f64, image: (f64, f64), camera: (f64, f64)) -> Detection {
-    Detection {
-        flow: Some(RegionFlow { image, camera }),
-        ..det(frame, x, y)
-    }
-}
-
 #[test]
-fn motion_check_keeps_objects_and_drops_static_patches() {
-    let params = TrackerParams::default();
-    let mut rng = Lcg(7);
-    // A panning camera (scene moves by (2, 0) px/frame) and, over 20 frames:
-    // - an object moving (1, 1) px/frame through the scene, so (3, 1) in the image, whose
-    //   region flow says so (V̄ = (3, 1), M̄ = (2, 0)), centroid jitter ±1 px;
-    // - a static patch that turbulence makes look like it moves (−1.5, 0) relative to the
-    //   scene (V̄ = (0.5, 0), M̄ = (2, 0)) while it stays with the scene;
-    // - a static patch whose apparent motion flips direction every frame (real turbulence),
-    //   staying with the scene, with the region flow ±(2, 1.5).
-    let mut dets = Vec::new();
-    for k in 0..20 {
-        let f = k as f64;
-        let j = |rng: &mut Lcg| rng.next();
-        dets.push(det_flow(
-            k,
-            10.0 + 3.0 * f + j(&mut rng),
-            20.0 + f + j(&mut rng),
-            (3.0, 1.0),
-            (2.0, 0.0),
-        ));
-        dets.push(det_flow(
-            k,
-            10.0 + 2.0 * f + j(&mut rng),
-            80.0 + j(&mut rng),
-            (0.5, 0.0),
-            (2.0, 0.0),
-        ));
-        let s = if k % 2 == 0 { 1.0 } else { -1.0 };
-        dets.push(det_flow(
-            k,
-            10.0 + 2.0 * f + j(&mut rng),
-            140.0 + j(&mut rng),
-            (2.0 + 2.0 * s, 1.5 * s),
-            (2.0, 0.0),
-        ));
-    }
-    let tracks = track_detections(&dets, 20, &params, None).unwrap();
-    // Only the object is reported, as track 1 (identifiers have no gaps), with all 20 frames.
-    assert_eq!(tracks.len(), 1, "{tracks:#?}");
-    assert_eq!(tracks[0].id, 1);
-    assert_eq!(tracks[0].states.len(), 20);
-    assert!(tracks[0]
-        .states
-        .iter()
-        .all(|s| (s.position.1 - 20.0 - s.frame as f64).abs() < 3.0));
-    // Without the check all three are tracks.
-    let off = TrackerParams {
-        motion_check: false,
-        ..params.clone()
-    };
-    assert_eq!(track_detections(&dets, 20, &off, None).unwrap().len(), 3);
-    // Detections without region flow are confirmed on hits alone, check on or off.
-    let plain: Vec<Detection> = dets
-        .iter()
-        .map(|d| Detection {
-            flow: None,
-            ..d.clone()
+fn matched_states_carry_their_detection_and_coasting_states_none() {
+    // The motion check (`track::filter`) decides on these: each matched state holds its
+    // detection's centroid and region flow exactly as given; coasting states hold nothing.
+    let flow = Some(RegionFlow {
+        image: (1.0, 0.5),
+        camera: (0.25, 0.0),
+    });
+    let dets: Vec<Detection> = (0..12)
+        .filter(|&k| k != 6)
+        .map(|k| Detection {
+            flow,
+            ..det(k, 20.0 + k as f64, 30.0)
         })
         .collect();
-    assert_eq!(track_detections(&plain, 20, &params, None).unwrap().len(), 3);
-}
-
-#[test]
-fn motion_check_waits_for_enough_travel() {
-    // An object moving 0.1 px/frame relative to the scene (static camera), exactly as its
-    // flow says: after 20 frames the two hypotheses lie 1.9 px apart, under the default 4 px,
-    // so the check cannot decide and the track is not reported; with 1 px it is.
-    let dets: Vec<Detection> = (0..20)
-        .map(|k| det_flow(k, 30.0 + 0.1 * k as f64, 30.0, (0.1, 0.0), (0.0, 0.0)))
-        .collect();
-    assert!(track_detections(&dets, 20, &TrackerParams::default(), None)
-        .unwrap()
-        .is_empty());
-    let short = TrackerParams {
-        motion_check_travel: 1.0,
+    let params = TrackerParams {
+        report_coasting: true,
         ..TrackerParams::default()
     };
-    assert_eq!(track_detections(&dets, 20, &short, None).unwrap().len(), 1);
-    let bad = TrackerParams {
-        motion_check_travel: f64::NAN,
-        ..TrackerParams::default()
-    };
-    assert!(bad.validate().unwrap_err().to_string().contains("motion_check_travel"));
+    let tracks = track_detections(&dets, 12, &params, None).unwrap();
+    assert_eq!(tracks.len(), 1);
+    for s in &tracks[0].states {
+        match s.measurement {
+            Some(m) => {
+                assert!(s.matched);
+                assert_eq!(m.centroid, (20.0 + s.frame as f64, 30.0));
+                assert_eq!(m.flow, flow);
+            }
+            None => assert!(!s.matched && s.frame == 6, "{s:?}"),
+        }
+    }
+    assert_eq!(tracks[0].states.len(), 12, "frame 6 coasted and is reported");
 }

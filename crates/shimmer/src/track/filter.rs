@@ -1,0 +1,362 @@
+//! The motion check (ours): a stage after the tracker that keeps a track only if its
+//! detections moved with their optical flow rather than with the scene.
+//!
+//! The centroid of a set of pixels carried by a flow moves by the flow's mean over the set.
+//! So over a track's matched states, whose [`Measurement`]s hold each detection's centroid and
+//! region flow (mean optical flow `V̄`, mean camera flow `M̄`, [`crate::core::RegionFlow`]),
+//! `D = Σ Δc` (centroid displacements between consecutive matches) is compared with
+//! `A = Σ V̄·g` (an object, carried by the optical flow) and `B = Σ M̄·g` (a static scene
+//! point: turbulence, a flow error, a shadow of the camera model), `g` the frames between two
+//! matches. A track is kept when, over its whole life (decided on the finished track, so that
+//! a long false track cannot pass on a lucky prefix):
+//!
+//! 1. the two hypotheses lie [`FilterParams::travel`] pixels apart, `|A − B| = |Σ V̄_c·g|`
+//!    (so that the jitter of a thresholded blob cannot decide alone);
+//! 2. `D − B` projects on `A − B` at least [`FilterParams::progress`] of the way (it moved
+//!    the way its relative flow points; a fifth by default, because a temporally smoothed
+//!    cartoon makes regions lag behind their object);
+//! 3. `|A − B| ≥` [`FilterParams::straightness`] `· Σ |V̄_c|·g` (the relative motion keeps one
+//!    direction).
+//!
+//! Real turbulence makes exactly the tracks this drops: patches whose flow points one way, or
+//! flips, while they stay where they are. Identifiers of the kept tracks are renumbered from 1
+//! in their order, without the gaps of the dropped ones.
+//!
+//! ```
+//! use shimmer::core::{BBox, Measurement, RegionFlow, Track, TrackState};
+//! use shimmer::track::{motion_check, FilterParams};
+//!
+//! // An object moving 1 px/frame to the right, as its region flow says.
+//! let states = (0..10)
+//!     .map(|k| {
+//!         let x = 20.0 + k as f64;
+//!         TrackState {
+//!             frame: k,
+//!             bbox: BBox::centred(x, 30.0, 6.0, 4.0),
+//!             position: (x, 30.0),
+//!             velocity: (1.0, 0.0),
+//!             matched: true,
+//!             measurement: Some(Measurement {
+//!                 centroid: (x, 30.0),
+//!                 flow: Some(RegionFlow { image: (1.0, 0.0), camera: (0.0, 0.0) }),
+//!             }),
+//!         }
+//!     })
+//!     .collect();
+//! let kept = motion_check(vec![Track { id: 1, states }], &FilterParams::default()).unwrap();
+//! assert_eq!(kept.len(), 1);
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+use super::Error;
+use crate::core::{Measurement, Track};
+
+/// Parameters of the motion check. The defaults are ours, chosen on the tune split
+/// (`eval/tune.toml`, `docs/choices.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterParams {
+    /// Run the motion check. When false every track is kept. Default true (it removes the
+    /// tracks real turbulence makes on still scenes).
+    pub motion_check: bool,
+    /// How far apart, in pixels, the two hypotheses must predict the track's displacement
+    /// (`|Σ V̄_c·g|`) before the check decides; a track that travels less is dropped. Finite,
+    /// ≥ 0. Default 4 px (twice the tracker's default centroid noise, so that the jitter of a
+    /// thresholded blob cannot decide alone).
+    pub travel: f64,
+    /// Least fraction of `|A − B|` that the displacement relative to the scene, `D − B`, must
+    /// cover along `A − B`. Finite, in `[0, 1]`. Default 0.2.
+    pub progress: f64,
+    /// Least ratio of the net relative motion `|Σ V̄_c·g|` to its path `Σ |V̄_c|·g`. Finite,
+    /// in `[0, 1]`. Default 0.75.
+    pub straightness: f64,
+}
+
+impl Default for FilterParams {
+    fn default() -> Self {
+        FilterParams {
+            motion_check: true,
+            travel: 4.0,
+            progress: 0.2,
+            straightness: 0.75,
+        }
+    }
+}
+
+impl FilterParams {
+    /// Checks every field against its documented range.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |name: &'static str, value: f64, reason: &'static str| {
+            Err(Error::InvalidParam {
+                name,
+                value: value.to_string(),
+                reason,
+            })
+        };
+        if !(self.travel.is_finite() && self.travel >= 0.0) {
+            return bad("travel", self.travel, "must be a finite number ≥ 0");
+        }
+        for (name, v) in [("progress", self.progress), ("straightness", self.straightness)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(name, v, "must be a number in [0, 1]");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The sums of the check over one track (module docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MotionEvidence {
+    /// `D = Σ Δc`.
+    pub moved: (f64, f64),
+    /// `A = Σ V̄·g`.
+    pub carried: (f64, f64),
+    /// `B = Σ M̄·g`.
+    pub scene: (f64, f64),
+    /// `Σ |V̄ − M̄|·g`, the path length of the relative motion.
+    pub path: f64,
+}
+
+impl MotionEvidence {
+    /// The evidence of `track`'s matched states.
+    ///
+    /// # Errors
+    /// [`Error::NoRegionFlow`] for a matched state without a measured region flow.
+    pub fn of(track: &Track) -> Result<Self, Error> {
+        let mut e = MotionEvidence::default();
+        let mut last: Option<(usize, Measurement)> = None;
+        for s in track.states.iter().filter(|s| s.matched) {
+            let m = s.measurement.filter(|m| m.flow.is_some()).ok_or(Error::NoRegionFlow {
+                id: track.id,
+                frame: s.frame,
+            })?;
+            if let Some((frame, prev)) = last {
+                let f = prev.flow.expect("checked when it was read");
+                let g = (s.frame - frame) as f64;
+                e.moved.0 += m.centroid.0 - prev.centroid.0;
+                e.moved.1 += m.centroid.1 - prev.centroid.1;
+                e.carried.0 += f.image.0 * g;
+                e.carried.1 += f.image.1 * g;
+                e.scene.0 += f.camera.0 * g;
+                e.scene.1 += f.camera.1 * g;
+                e.path += (f.image.0 - f.camera.0).hypot(f.image.1 - f.camera.1) * g;
+            }
+            last = Some((s.frame, m));
+        }
+        Ok(e)
+    }
+
+    /// Whether the evidence decides for an object (module docs).
+    pub fn passes(&self, p: &FilterParams) -> bool {
+        // The separating axis A − B (the summed compensated flow) and the displacement
+        // relative to the scene hypothesis, D − B.
+        let ab = (self.carried.0 - self.scene.0, self.carried.1 - self.scene.1);
+        let db = (self.moved.0 - self.scene.0, self.moved.1 - self.scene.1);
+        let apart2 = ab.0 * ab.0 + ab.1 * ab.1;
+        let apart = apart2.sqrt();
+        apart >= p.travel && db.0 * ab.0 + db.1 * ab.1 >= p.progress * apart2 && apart >= p.straightness * self.path
+    }
+}
+
+/// Keeps the tracks whose motion the check explains as an object's (module docs), renumbered
+/// from 1 in the order given; with `motion_check` off, returns `tracks` as they are.
+///
+/// # Errors
+/// [`Error::InvalidParam`] for parameters out of range; [`Error::NoRegionFlow`] when a
+/// track's matched state has no region flow (tracks must come from the [`super::Tracker`] fed
+/// with detections whose flows were measured).
+pub fn motion_check(tracks: Vec<Track>, params: &FilterParams) -> Result<Vec<Track>, Error> {
+    params.validate()?;
+    if !params.motion_check {
+        return Ok(tracks);
+    }
+    let mut kept = Vec::with_capacity(tracks.len());
+    for t in tracks {
+        if MotionEvidence::of(&t)?.passes(params) {
+            kept.push(t);
+        }
+    }
+    for (t, id) in kept.iter_mut().zip(1..) {
+        t.id = id;
+    }
+    Ok(kept)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{BBox, Detection, RegionFlow};
+    use crate::track::{track_detections, TrackerParams};
+
+    /// A detection at `(x, y)` whose region's mean optical flow is `image` and camera flow
+    /// `camera`.
+    fn det(frame: usize, x: f64, y: f64, image: (f64, f64), camera: (f64, f64)) -> Detection {
+        Detection {
+            frame,
+            centroid: (x, y),
+            bbox: BBox::centred(x, y, 8.0, 6.0),
+            area: 48,
+            score: 2.0,
+            flow: Some(RegionFlow { image, camera }),
+        }
+    }
+
+    /// A small deterministic generator (64-bit LCG, Knuth's constants) in [-1, 1).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    fn tracked(dets: &[Detection], frames: usize) -> Vec<Track> {
+        track_detections(dets, frames, &TrackerParams::default(), None).unwrap()
+    }
+
+    #[test]
+    fn keeps_objects_and_drops_static_patches() {
+        let mut rng = Lcg(7);
+        // A panning camera (scene moves by (2, 0) px/frame) and, over 20 frames:
+        // - an object moving (1, 1) px/frame through the scene, so (3, 1) in the image, whose
+        //   region flow says so (V̄ = (3, 1), M̄ = (2, 0)), centroid jitter ±1 px;
+        // - a static patch that turbulence makes look like it moves (−1.5, 0) relative to the
+        //   scene (V̄ = (0.5, 0), M̄ = (2, 0)) while it stays with the scene;
+        // - a static patch whose apparent motion flips direction every frame (real
+        //   turbulence), staying with the scene, with the region flow ±(2, 1.5).
+        let mut dets = Vec::new();
+        for k in 0..20 {
+            let f = k as f64;
+            let mut j = || rng.next();
+            dets.push(det(k, 10.0 + 3.0 * f + j(), 20.0 + f + j(), (3.0, 1.0), (2.0, 0.0)));
+            dets.push(det(k, 10.0 + 2.0 * f + j(), 80.0 + j(), (0.5, 0.0), (2.0, 0.0)));
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            dets.push(det(
+                k,
+                10.0 + 2.0 * f + j(),
+                140.0 + j(),
+                (2.0 + 2.0 * s, 1.5 * s),
+                (2.0, 0.0),
+            ));
+        }
+        let tracks = tracked(&dets, 20);
+        assert_eq!(tracks.len(), 3, "the tracker alone keeps all three");
+        let kept = motion_check(tracks.clone(), &FilterParams::default()).unwrap();
+        // Only the object is kept, renumbered as track 1, with all 20 frames.
+        assert_eq!(kept.len(), 1, "{kept:#?}");
+        assert_eq!(kept[0].id, 1);
+        assert_eq!(kept[0].states.len(), 20);
+        assert!(kept[0]
+            .states
+            .iter()
+            .all(|s| (s.position.1 - 20.0 - s.frame as f64).abs() < 3.0));
+        // Off, every track is kept as it is.
+        let off = FilterParams {
+            motion_check: false,
+            ..FilterParams::default()
+        };
+        assert_eq!(motion_check(tracks, &off).unwrap().len(), 3);
+    }
+
+    #[test]
+    fn waits_for_enough_travel() {
+        // An object moving 0.1 px/frame relative to the scene (static camera), exactly as its
+        // flow says: after 20 frames the two hypotheses lie 1.9 px apart, under the default
+        // 4 px, so the track is dropped; with 1 px it is kept.
+        let dets: Vec<Detection> = (0..20)
+            .map(|k| det(k, 30.0 + 0.1 * k as f64, 30.0, (0.1, 0.0), (0.0, 0.0)))
+            .collect();
+        let tracks = tracked(&dets, 20);
+        assert!(motion_check(tracks.clone(), &FilterParams::default())
+            .unwrap()
+            .is_empty());
+        let short = FilterParams {
+            travel: 1.0,
+            ..FilterParams::default()
+        };
+        assert_eq!(motion_check(tracks, &short).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn every_constant_is_a_parameter() {
+        // An object that moves only 10 % of the way its relative flow points (a region that
+        // lags far behind): 20 frames of V̄_c = (1, 0), centroid moving 0.1 px/frame. Dropped at
+        // the default progress 0.2, kept at 0.05 (the projection is 0.1 of the way, exactly).
+        let dets: Vec<Detection> = (0..20)
+            .map(|k| det(k, 30.0 + 0.1 * k as f64, 30.0, (1.0, 0.0), (0.0, 0.0)))
+            .collect();
+        let tracks = tracked(&dets, 20);
+        assert!(motion_check(tracks.clone(), &FilterParams::default())
+            .unwrap()
+            .is_empty());
+        let lenient = FilterParams {
+            progress: 0.05,
+            ..FilterParams::default()
+        };
+        assert_eq!(motion_check(tracks, &lenient).unwrap().len(), 1);
+        // A relative flow that turns by 90° half way: net |(10, 10)| = 14.1 px over a path of
+        // 20 px, a straightness of 0.707: dropped at 0.75, kept at 0.7.
+        let dets: Vec<Detection> = (0..21)
+            .map(|k| {
+                let (x, y, v) = if k < 10 {
+                    (30.0 + k as f64, 30.0, (1.0, 0.0))
+                } else {
+                    (40.0, 30.0 + (k - 10) as f64, (0.0, 1.0))
+                };
+                det(k, x, y, v, (0.0, 0.0))
+            })
+            .collect();
+        let tracks = tracked(&dets, 21);
+        assert_eq!(tracks.len(), 1);
+        assert!(motion_check(tracks.clone(), &FilterParams::default())
+            .unwrap()
+            .is_empty());
+        let curved = FilterParams {
+            straightness: 0.7,
+            ..FilterParams::default()
+        };
+        assert_eq!(motion_check(tracks, &curved).unwrap().len(), 1);
+    }
+
+    #[test]
+    fn a_track_without_region_flows_is_an_error_and_bad_params_are_refused() {
+        let dets: Vec<Detection> = (0..10)
+            .map(|k| Detection {
+                flow: None,
+                ..det(k, 30.0 + k as f64, 30.0, (1.0, 0.0), (0.0, 0.0))
+            })
+            .collect();
+        let tracks = tracked(&dets, 10);
+        let e = motion_check(tracks.clone(), &FilterParams::default()).unwrap_err();
+        assert!(matches!(e, Error::NoRegionFlow { id: 1, frame: 0 }), "{e}");
+        assert!(e.to_string().contains("filter.motion_check = false"), "{e}");
+        // Off, the check needs no flows.
+        let off = FilterParams {
+            motion_check: false,
+            ..FilterParams::default()
+        };
+        assert_eq!(motion_check(tracks, &off).unwrap().len(), 1);
+        for bad in [
+            FilterParams {
+                travel: f64::NAN,
+                ..FilterParams::default()
+            },
+            FilterParams {
+                progress: 1.5,
+                ..FilterParams::default()
+            },
+            FilterParams {
+                straightness: -0.1,
+                ..FilterParams::default()
+            },
+        ] {
+            assert!(matches!(bad.validate(), Err(Error::InvalidParam { .. })), "{bad:?}");
+        }
+    }
+}

@@ -1,4 +1,4 @@
-//! `shimmer flow`: dense optical flow between consecutive frames (TV-L1 or Horn–Schunck).
+//! `shimmer flow`: dense optical flow between consecutive frames (TV-L1, Horn–Schunck or DIS).
 
 use std::path::{Path, PathBuf};
 
@@ -6,7 +6,8 @@ use anyhow::Context as _;
 use clap::ValueEnum;
 use serde::Serialize;
 use shimmer::flow::{
-    check_frame_size, sequence_flow, FlowMethod, FlowParams, FlowSolver, HornSchunckParams, TvL1Params,
+    check_frame_size, sequence_flow, DisParams, DisPreset, FlowMethod, FlowParams, FlowSolver, HornSchunckParams,
+    TvL1Params,
 };
 use shimmer::io::flo::write_flo;
 use shimmer::io::run_record::{InputFingerprint, RunRecord};
@@ -20,12 +21,14 @@ Examples:
   shimmer flow ../shared/data/flow/middlebury/Venus --out venus-flow --color
   shimmer flow clip.mp4 --frames 0:50 --out run --method hs --alpha 15
   shimmer flow frames/ --out run --lambda 0.1 --warps 10 --color --max-flow 4
+  shimmer flow clip.mp4 --out run --method dis --dis-preset medium
 
 Writes DIR/flow/000001.flo (frame 1 → 2 of the input, numbered in the input even with
 --frames), and so on, in Middlebury .flo format; with --color also DIR/flow/000001.png
 (Middlebury colour wheel: hue = direction, saturation = length) and DIR/colorwheel.png (the
 legend, its inscribed circle being --max-flow); DIR/run.json records what was run.
-Solver options left out take the chosen method's defaults (the IPOL authors' settings).";
+Solver options left out take the chosen method's defaults (the IPOL authors' settings for
+TV-L1 and Horn–Schunck, OpenCV's presets for DIS).";
 
 /// Side of the `colorwheel.png` legend, pixels.
 const LEGEND_SIZE: usize = 256;
@@ -37,6 +40,9 @@ pub enum Method {
     Tvl1,
     /// Horn–Schunck with warping in a pyramid (IPOL 2013, Meinhardt-Llopis et al.).
     Hs,
+    /// DIS, dense inverse search (Kroeger et al. 2016), as OpenCV's DISOpticalFlow: much
+    /// faster, less accurate.
+    Dis,
 }
 
 impl Method {
@@ -45,6 +51,7 @@ impl Method {
         match self {
             Method::Tvl1 => "tvl1",
             Method::Hs => "hs",
+            Method::Dis => "dis",
         }
     }
 }
@@ -54,6 +61,28 @@ impl From<Method> for FlowMethod {
         match m {
             Method::Tvl1 => FlowMethod::TvL1,
             Method::Hs => FlowMethod::HornSchunck,
+            Method::Dis => FlowMethod::Dis,
+        }
+    }
+}
+
+/// A DIS preset, as typed on the command line (OpenCV's `DISOpticalFlow` presets).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PresetArg {
+    /// Patch 8, stride 4, 12 iterations, no refinement, finest scale 2.
+    Ultrafast,
+    /// Patch 8, stride 4, 16 iterations, 5 refinement iterations, finest scale 2.
+    Fast,
+    /// Patch 8, stride 3, 25 iterations, 5 refinement iterations, finest scale 1.
+    Medium,
+}
+
+impl From<PresetArg> for DisPreset {
+    fn from(p: PresetArg) -> Self {
+        match p {
+            PresetArg::Ultrafast => DisPreset::UltraFast,
+            PresetArg::Fast => DisPreset::Fast,
+            PresetArg::Medium => DisPreset::Medium,
         }
     }
 }
@@ -92,15 +121,19 @@ pub struct SolverArgs {
     /// Most iterations per warp [default: TV-L1 300, HS 150].
     #[arg(long, value_name = "N")]
     pub max_iterations: Option<usize>,
+    /// DIS preset [default fast].
+    #[arg(long, value_enum, value_name = "PRESET")]
+    pub dis_preset: Option<PresetArg>,
 }
 
 impl SolverArgs {
-    /// The flow parameters for `method`, refusing the other method's options.
+    /// The flow parameters for `method`, refusing the other methods' options.
     pub fn params(&self, method: Method) -> anyhow::Result<FlowParams> {
         let wrong: Vec<&str> = match method {
             Method::Tvl1 => [
                 ("--alpha", self.alpha.is_some()),
                 ("--tolerance", self.tolerance.is_some()),
+                ("--dis-preset", self.dis_preset.is_some()),
             ]
             .to_vec(),
             Method::Hs => [
@@ -108,6 +141,20 @@ impl SolverArgs {
                 ("--lambda", self.lambda.is_some()),
                 ("--theta", self.theta.is_some()),
                 ("--epsilon", self.epsilon.is_some()),
+                ("--dis-preset", self.dis_preset.is_some()),
+            ]
+            .to_vec(),
+            Method::Dis => [
+                ("--tau", self.tau.is_some()),
+                ("--lambda", self.lambda.is_some()),
+                ("--theta", self.theta.is_some()),
+                ("--epsilon", self.epsilon.is_some()),
+                ("--alpha", self.alpha.is_some()),
+                ("--tolerance", self.tolerance.is_some()),
+                ("--scales", self.scales.is_some()),
+                ("--zoom", self.zoom.is_some()),
+                ("--warps", self.warps.is_some()),
+                ("--max-iterations", self.max_iterations.is_some()),
             ]
             .to_vec(),
         }
@@ -146,6 +193,9 @@ impl SolverArgs {
                 set(&mut h.zoom, self.zoom);
                 set(&mut h.warps, self.warps);
                 set(&mut h.max_iterations, self.max_iterations);
+            }
+            Method::Dis => {
+                p.dis = DisParams::preset(self.dis_preset.map_or(DisPreset::Fast, DisPreset::from));
             }
         }
         Ok(p)

@@ -6,7 +6,6 @@
 //! algorithms meet.
 
 mod annotate;
-mod common;
 mod compare;
 mod decompose;
 mod demo;
@@ -18,9 +17,12 @@ mod flow;
 mod flow_error;
 mod info;
 mod report;
-mod simulate;
 
 use std::process::ExitCode;
+
+// Shared with the library target (so that fuzz targets and tests reach the parsers); the
+// subcommands refer to them as `crate::common` and `crate::simulate`.
+use shimmer_cli::{common, simulate};
 
 use clap::{Parser, Subcommand};
 
@@ -69,7 +71,7 @@ enum Command {
     /// Score predicted boxes or tracks against ground truth (paper scores, CLEAR-MOT, IDF1).
     #[command(after_help = evaluate::EXAMPLES)]
     Evaluate(evaluate::Args),
-    /// Dense optical flow between consecutive frames (TV-L1 or Horn–Schunck), as .flo files.
+    /// Dense optical flow between consecutive frames (TV-L1, Horn–Schunck or DIS), as .flo files.
     #[command(after_help = flow::EXAMPLES)]
     Flow(flow::Args),
     /// Endpoint and angular error of .flo flow fields against ground truth.

@@ -18,15 +18,15 @@ use shimmer::io::mot::{track_rows, write_mot, MotFile};
 use shimmer::io::run_record::{InputFingerprint, RunRecord};
 use shimmer::io::{flo::write_flo, write_png, BitDepth};
 use shimmer::simulate::{
-    self, CameraMode, Degrader, ObjectBox, Optics, Psf, SceneParams, SceneRenderer, TemporalModel, TiltAmplitude,
-    TurbulenceParams,
+    self, CameraMode, Degrader, NearLayerParams, NearStyle, ObjectBox, ObjectPaths, Optics, PlumeParams, Psf,
+    SceneParams, SceneRenderer, TemporalModel, TiltAmplitude, TurbulenceParams,
 };
 
 use crate::common::{bad_input, Context, InputArgs, OutArgs};
 
 mod write;
 
-use write::{create_layout, frame_jobs, name, remove_stale, write_json, Job, WriterPool};
+use write::{create_layout, frame_jobs, name, remove_stale, write_json, writes_layered, Job, WriterPool};
 #[allow(unused_imports)] // the `demo` command (issue 7) writes its sequence with these
 pub use write::{scene_description, write_frame, write_simulation};
 
@@ -34,13 +34,17 @@ pub const EXAMPLES: &str = "\
 Examples:
   shimmer simulate scene --preset courtyard1 --out sim/c1
   shimmer simulate scene --preset tiny --camera pan --objects 3 --object-speed 0.3 --out sim/slow
+  shimmer simulate scene --preset approach --seed 3 --out sim/approach
+  shimmer simulate scene --preset courtyard1 --size 256 --frames 64 --dust --camera follow --out sim/dusty
   shimmer simulate scene --preset field1 --d-over-r0 5 --aperture-m 0.1 --ifov-urad 4 --out sim/f1
   shimmer simulate turbulence clip/ --tilt-px 1.5 --correlation-px 20 --temporal-rho 0.9 --out sim/clip
   shimmer simulate turbulence street.mp4 --frames 0:50 --wind-px 1,0 --out sim/street
 
 Output: frames/000001.png … (degraded), clean/ (without turbulence and noise), gt.txt
 (MOTChallenge, one track per object), truth/camera/ and truth/flow/ (.flo, flow k maps
-frame k to k+1: I1(x + u) = I0(x)), truth/occlusion/ (PNG, 255 where the true flow is not
+frame k to k+1: I1(x + u) = I0(x)), truth/camera_layered/ (.flo, with poles or billboards:
+the camera flow with the near layer's parallax, eq. 1 at its depth where it dominates),
+truth/occlusion/ (PNG, 255 where the true flow is not
 backed by one surface in both frames), truth/tilt/ (.flo: degraded frame k at y shows clean
 frame k at y + tilt(y)), scene.json (every parameter, the seed, the version), run.json.";
 
@@ -101,6 +105,50 @@ pub enum CameraArg {
     Handheld,
     /// A smooth random walk of all six rates (rotations and translations).
     Walk,
+    /// Pan and tilt that keep object 1 near the frame centre (the background streams past);
+    /// --camera-speed is the operator's error, px/frame RMS (0: the object stays still).
+    Follow,
+}
+
+/// Near-layer styles (see the library's `NearStyle`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum NearStyleArg {
+    /// Posts on two rails across the bottom of the frame.
+    Fence,
+    /// Isolated vertical poles over the whole frame height.
+    Poles,
+    /// Wide poster panels on legs in the upper half of the frame.
+    Billboard,
+}
+
+impl NearStyleArg {
+    /// The style's default near layer.
+    fn params(self) -> NearLayerParams {
+        match self {
+            NearStyleArg::Fence => NearLayerParams::default(),
+            NearStyleArg::Poles => NearLayerParams::poles(),
+            NearStyleArg::Billboard => NearLayerParams::billboard(),
+        }
+    }
+
+    fn matches(self, s: NearStyle) -> bool {
+        matches!(
+            (self, s),
+            (NearStyleArg::Fence, NearStyle::Fence)
+                | (NearStyleArg::Poles, NearStyle::Poles)
+                | (NearStyleArg::Billboard, NearStyle::Billboard { .. })
+        )
+    }
+}
+
+/// Layouts of the objects' paths (see the library's `ObjectPaths`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PathsArg {
+    /// Random headings, smooth turns, each path centred in the frame.
+    Random,
+    /// Objects 1 and 2 drive right and left on nearby straight lines, meeting at the frame
+    /// centre at the middle frame (object 2 in front).
+    Crossing,
 }
 
 impl From<CameraArg> for CameraMode {
@@ -114,6 +162,7 @@ impl From<CameraArg> for CameraMode {
             CameraArg::Truck => CameraMode::Truck,
             CameraArg::Handheld => CameraMode::Handheld,
             CameraArg::Walk => CameraMode::Walk,
+            CameraArg::Follow => CameraMode::Follow,
         }
     }
 }
@@ -250,7 +299,11 @@ pub struct SceneCmd {
 /// the same options by their long names).
 #[derive(clap::Args, Debug)]
 pub struct SceneOptions {
-    /// The preset: tiny, courtyard1 … courtyard4, field1 … field5 (the paper's Table 1 shapes).
+    /// The preset: tiny, courtyard1 … courtyard4, field1 … field5 (the paper's Table 1 shapes),
+    /// or a failure class of issue 14 at 192² × 48: approach (an object growing from 1 % to
+    /// 10 % of the frame), follow (a camera following the object), poles (poles nearer than
+    /// the background, trucking camera), dust (a dust plume behind the object), crossing (two
+    /// objects passing each other mid-clip).
     #[arg(long, value_name = "NAME", default_value = "courtyard1")]
     pub preset: String,
     /// Frame size: WxH or N for N×N pixels (a wider or narrower field of view: object size,
@@ -272,6 +325,18 @@ pub struct SceneOptions {
     /// Object speed over the ground, px/frame (0.3 is the hard, slow case).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]
     pub object_speed: Option<f64>,
+    /// Approach: each object's area at the last frame over its area at the first, in
+    /// [0.01, 100] (1: constant size; 10: from 1 % to 10 % of the frame; < 1 recedes). The
+    /// truth boxes and the true flow grow with it.
+    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    pub object_growth: Option<f64>,
+    /// Layout of the objects' paths: crossing needs at least 2 objects.
+    #[arg(long, value_enum)]
+    pub paths: Option<PathsArg>,
+    /// Distance between the two crossing lines in sprite widths, in [0, 10] [default: 0.6]
+    /// (0: object 2 hides object 1 as they pass); implies --paths crossing.
+    #[arg(long, value_name = "WIDTHS", allow_negative_numbers = true)]
+    pub crossing_offset: Option<f64>,
     /// Camera motion.
     #[arg(long, value_enum)]
     pub camera: Option<CameraArg>,
@@ -285,9 +350,33 @@ pub struct SceneOptions {
     /// Put a near fence in front of the scene (parallax under camera translation).
     #[arg(long, conflicts_with = "no_near_layer")]
     pub near_layer: bool,
-    /// Remove the preset's near fence.
-    #[arg(long)]
+    /// Remove the preset's near layer.
+    #[arg(long, conflicts_with_all = ["near_style", "near_depth"])]
     pub no_near_layer: bool,
+    /// Put a near layer of this style in front of the scene (replacing the preset's if its
+    /// style differs): none of them gets a truth box.
+    #[arg(long, value_enum)]
+    pub near_style: Option<NearStyleArg>,
+    /// Nearness of the near layer, Z / Z_near, in (1, 20] [default: 2.5]: its camera flow is
+    /// the background's translation part times this; adds a fence if there is no near layer.
+    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    pub near_depth: Option<f64>,
+    /// A dust plume trailing every object: semi-transparent, expanding, fading blobs thrown
+    /// up at its rear (not an object: no truth box).
+    #[arg(long, conflicts_with = "no_dust")]
+    pub dust: bool,
+    /// Remove the preset's dust plume.
+    #[arg(long, conflicts_with_all = ["dust_rate", "dust_life", "dust_opacity"])]
+    pub no_dust: bool,
+    /// Dust blobs emitted per frame by each object, in (0, 20] [default: 2]; implies --dust.
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub dust_rate: Option<f64>,
+    /// Frames a dust blob lives while it fades, in [2, 200] [default: 15]; implies --dust.
+    #[arg(long, value_name = "FRAMES", allow_negative_numbers = true)]
+    pub dust_life: Option<i64>,
+    /// Peak opacity of a dust blob, in (0, 1] [default: 0.8]; implies --dust.
+    #[arg(long, value_name = "ALPHA", allow_negative_numbers = true)]
+    pub dust_opacity: Option<f64>,
     /// No turbulence, blur or noise: the frames equal the clean frames.
     #[arg(long)]
     pub no_turbulence: bool,
@@ -314,6 +403,14 @@ fn flag_of(name: &str) -> &str {
         "objects" => "--objects",
         "object_size" => "--object-size",
         "object_speed" => "--object-speed",
+        "object_growth" => "--object-growth",
+        "paths" => "--paths",
+        "crossing_offset" => "--crossing-offset",
+        "camera" => "--camera",
+        "near.depth_ratio" => "--near-depth",
+        "dust.rate" => "--dust-rate",
+        "dust.life_frames" => "--dust-life",
+        "dust.opacity" => "--dust-opacity",
         "camera.speed_px" => "--camera-speed",
         "background" => "--background",
         "tilt_px" => "--tilt-px",
@@ -393,11 +490,51 @@ pub fn scene_params(a: &SceneOptions) -> anyhow::Result<SceneParams> {
     if let Some(v) = a.camera_speed {
         p.camera.speed_px = v;
     }
+    if let Some(g) = a.object_growth {
+        p.objects.growth = g;
+    }
+    match a.paths {
+        Some(PathsArg::Random) => p.objects.paths = ObjectPaths::Random,
+        Some(PathsArg::Crossing) if !matches!(p.objects.paths, ObjectPaths::Crossing { .. }) => {
+            p.objects.paths = ObjectPaths::CROSSING
+        }
+        _ => {}
+    }
+    if let Some(o) = a.crossing_offset {
+        if a.paths == Some(PathsArg::Random) {
+            return Err(bad_input("--crossing-offset goes with --paths crossing, not random"));
+        }
+        p.objects.paths = ObjectPaths::Crossing { offset_widths: o };
+    }
     if a.near_layer && p.near_layer.is_none() {
-        p.near_layer = Some(simulate::NearLayerParams::default());
+        p.near_layer = Some(NearLayerParams::default());
+    }
+    if let Some(style) = a.near_style {
+        if !p.near_layer.is_some_and(|n| style.matches(n.style)) {
+            p.near_layer = Some(style.params());
+        }
+    }
+    if let Some(d) = a.near_depth {
+        p.near_layer.get_or_insert_with(NearLayerParams::default).depth_ratio = d;
     }
     if a.no_near_layer {
         p.near_layer = None;
+    }
+    if a.dust || a.dust_rate.is_some() || a.dust_life.is_some() || a.dust_opacity.is_some() {
+        let d = p.plume.get_or_insert_with(PlumeParams::default);
+        if let Some(r) = a.dust_rate {
+            d.rate = r;
+        }
+        if let Some(n) = a.dust_life {
+            d.life_frames =
+                usize::try_from(n).map_err(|_| bad_input(format!("--dust-life {n}: must lie in [2, 200] frames")))?;
+        }
+        if let Some(o) = a.dust_opacity {
+            d.opacity = o;
+        }
+    }
+    if a.no_dust {
+        p.plume = None;
     }
     if let Some(bg) = &a.background {
         p.background = Some(shimmer::io::read_image(bg)?.image);
@@ -470,7 +607,8 @@ fn write_stream(
     progress: &crate::common::Progress,
 ) -> anyhow::Result<Vec<Vec<ObjectBox>>> {
     let frames = renderer.params().frames;
-    create_layout(out)?;
+    let layered = writes_layered(renderer.params());
+    create_layout(out, layered.is_some())?;
     let pool = WriterPool::new();
     let mut boxes = Vec::with_capacity(frames);
     let mut failure = None;
@@ -478,7 +616,7 @@ fn write_stream(
         match f {
             Ok(f) => {
                 boxes.push(f.boxes.clone());
-                if !frame_jobs(out, f, depth).into_iter().all(|j| pool.submit(j)) {
+                if !frame_jobs(out, f, depth, layered).into_iter().all(|j| pool.submit(j)) {
                     break; // a write failed: reported by finish()
                 }
                 progress.advance(1);
@@ -493,7 +631,7 @@ fn write_stream(
     if let Some(e) = failure {
         return Err(e);
     }
-    remove_stale(out, frames)?;
+    remove_stale(out, frames, layered.is_some())?;
     Ok(boxes)
 }
 
@@ -544,7 +682,7 @@ fn run_turbulence(ctx: &Context, a: TurbulenceCmd) -> anyhow::Result<()> {
     }
     pool.finish()?;
     progress.finish();
-    remove_stale(&out, seq.len())?;
+    remove_stale(&out, seq.len(), true)?;
     record.stages.push(shimmer::io::run_record::StageTime {
         stage: "turbulence".into(),
         seconds: t0.elapsed().as_secs_f64(),
@@ -573,4 +711,93 @@ fn run_turbulence(ctx: &Context, a: TurbulenceCmd) -> anyhow::Result<()> {
         out.display()
     ));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{Args as _, FromArgMatches as _};
+
+    fn options(args: &[&str]) -> SceneOptions {
+        let cmd = SceneOptions::augment_args(clap::Command::new("scene").no_binary_name(true));
+        SceneOptions::from_arg_matches(&cmd.try_get_matches_from(args).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn failure_class_options_map_to_the_library_params() {
+        // A preset is the library's, with the seed applied.
+        let p = scene_params(&options(&["--preset", "approach", "--seed", "3"])).unwrap();
+        assert_eq!(
+            p,
+            SceneParams {
+                seed: 3,
+                ..simulate::preset("approach").unwrap()
+            }
+        );
+        // Without the new options a preset is untouched.
+        let c = scene_params(&options(&["--preset", "courtyard3"])).unwrap();
+        assert_eq!(c, simulate::preset("courtyard3").unwrap());
+        let p = scene_params(&options(&[
+            "--preset",
+            "tiny",
+            "--objects",
+            "2",
+            "--object-growth",
+            "4",
+            "--crossing-offset",
+            "0.2",
+            "--near-style",
+            "billboard",
+            "--near-depth",
+            "3",
+            "--dust-rate",
+            "3",
+            "--dust-life",
+            "9",
+        ]))
+        .unwrap();
+        assert_eq!(p.objects.growth, 4.0);
+        assert_eq!(p.objects.paths, ObjectPaths::Crossing { offset_widths: 0.2 });
+        let n = p.near_layer.unwrap();
+        assert!(matches!(n.style, NearStyle::Billboard { .. }) && n.depth_ratio == 3.0);
+        let d = p.plume.unwrap();
+        assert_eq!(
+            (d.rate, d.life_frames, d.opacity),
+            (3.0, 9, PlumeParams::default().opacity)
+        );
+        // The preset's own style is kept (with its geometry) when asked for again; --no-dust
+        // and --no-near-layer remove them; follow is a camera mode.
+        let q = scene_params(&options(&[
+            "--preset",
+            "poles",
+            "--near-style",
+            "poles",
+            "--camera",
+            "follow",
+        ]))
+        .unwrap();
+        assert_eq!(q.near_layer, simulate::preset("poles").unwrap().near_layer);
+        assert_eq!(q.camera.mode, CameraMode::Follow);
+        let r = scene_params(&options(&[
+            "--preset",
+            "dust",
+            "--no-dust",
+            "--paths",
+            "crossing",
+            "--objects",
+            "2",
+        ]))
+        .unwrap();
+        assert!(r.plume.is_none() && r.objects.paths == ObjectPaths::CROSSING);
+        assert!(scene_params(&options(&["--preset", "tiny", "--dust-life", "-1"])).is_err());
+        assert!(scene_params(&options(&[
+            "--preset",
+            "tiny",
+            "--paths",
+            "random",
+            "--crossing-offset",
+            "1"
+        ]))
+        .is_err());
+    }
 }

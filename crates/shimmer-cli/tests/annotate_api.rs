@@ -48,39 +48,9 @@ impl Server {
         }
     }
 
-    /// One HTTP/1.0 request (no chunked answers); returns the status, the headers (lower-case
-    /// names) and the body.
+    /// One HTTP/1.0 request (see [`request`]).
     fn request(&self, method: &str, path: &str, headers: &[(&str, &str)], body: &[u8]) -> Reply {
-        let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
-        s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-        let mut head = format!("{method} {path} HTTP/1.0\r\n");
-        if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
-            head.push_str(&format!("Host: 127.0.0.1:{}\r\n", self.port));
-        }
-        for (k, v) in headers {
-            head.push_str(&format!("{k}: {v}\r\n"));
-        }
-        if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("content-length")) {
-            head.push_str(&format!("Content-Length: {}\r\n", body.len()));
-        }
-        head.push_str("\r\n");
-        s.write_all(head.as_bytes()).unwrap();
-        s.write_all(body).unwrap();
-        let mut raw = Vec::new();
-        s.read_to_end(&mut raw).unwrap();
-        let split = raw.windows(4).position(|w| w == b"\r\n\r\n").expect("end of headers");
-        let head = String::from_utf8_lossy(&raw[..split]).to_string();
-        let mut lines = head.lines();
-        let status = lines.next().unwrap().split(' ').nth(1).unwrap().parse().unwrap();
-        let headers = lines
-            .filter_map(|l| l.split_once(':'))
-            .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
-            .collect();
-        Reply {
-            status,
-            headers,
-            body: raw[split + 4..].to_vec(),
-        }
+        request(self.port, method, path, headers, body)
     }
 
     fn get(&self, path: &str) -> Reply {
@@ -117,6 +87,46 @@ impl Drop for Server {
             let _ = c.kill();
             let _ = c.wait();
         }
+    }
+}
+
+/// One HTTP/1.0 request (no chunked answers) to the server on `port`, with its `Host` and
+/// `Content-Length` unless `headers` give them; returns the status, the headers (lower-case
+/// names) and the body.
+fn request(port: u16, method: &str, path: &str, headers: &[(&str, &str)], body: &[u8]) -> Reply {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut head = format!("{method} {path} HTTP/1.0\r\n");
+    if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
+        head.push_str(&format!("Host: 127.0.0.1:{port}\r\n"));
+    }
+    for (k, v) in headers {
+        head.push_str(&format!("{k}: {v}\r\n"));
+    }
+    if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("content-length")) {
+        head.push_str(&format!("Content-Length: {}\r\n", body.len()));
+    }
+    head.push_str("\r\n");
+    s.write_all(head.as_bytes()).unwrap();
+    s.write_all(body).unwrap();
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw).unwrap();
+    parse_reply(&raw)
+}
+
+fn parse_reply(raw: &[u8]) -> Reply {
+    let split = raw.windows(4).position(|w| w == b"\r\n\r\n").expect("end of headers");
+    let head = String::from_utf8_lossy(&raw[..split]).to_string();
+    let mut lines = head.lines();
+    let status = lines.next().unwrap().split(' ').nth(1).unwrap().parse().unwrap();
+    let headers = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_ascii_lowercase(), v.trim().to_string()))
+        .collect();
+    Reply {
+        status,
+        headers,
+        body: raw[split + 4..].to_vec(),
     }
 }
 
@@ -451,4 +461,326 @@ fn starting_from_tracks_and_bad_command_lines() {
         &run(&[s(&frames), "--out", s(&gt), "--port", &port]),
         &format!("--port {port}"),
     );
+}
+
+/// Every file under `dir`, as paths relative to it with `/` separators, sorted.
+fn tree(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_string_lossy().replace('\\', "/"));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The files a session of `frames` frames in `frames/` and saves to `out/gt.txt` may leave.
+fn expected_tree(frames: usize) -> Vec<String> {
+    let mut want: Vec<String> = (0..frames).map(|k| format!("frames/f{k:04}.png")).collect();
+    want.extend(["out/gt.txt".to_string(), "out/gt.txt.keys.json".to_string()]);
+    want.sort();
+    want
+}
+
+#[test]
+fn a_thousand_mixed_requests_fifty_at_a_time_fail_none_and_lose_no_save() {
+    const THREADS: usize = 50;
+    const PER_THREAD: usize = 20; // 1,000 requests in all
+    const FRAMES: usize = 10;
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    write_frames(&frames, FRAMES, 8, 8);
+    let gt = dir.path().join("out/gt.txt");
+    let server = Server::start(&[s(&frames), "--out", s(&gt)]);
+    let port = server.port;
+
+    // Thread t's j-th request: a save when (t + j) % 4 == 0 (250 saves), else a read of the
+    // state, of a frame or of the info. Each save is different: one track, id t + 1, with
+    // one keyframe on frame j % 10 at cx = t + j/100.
+    let save_tracks = |t: usize, j: usize| {
+        serde_json::json!([{"id": t + 1, "dont_care": false, "keys": [
+            {"frame": j % FRAMES, "cx": t as f64 + j as f64 / 100.0, "cy": 3.0, "w": 4.0, "h": 2.0}]}])
+    };
+    let start = Instant::now();
+    #[derive(Default)]
+    struct Seen {
+        saves: Vec<(u64, serde_json::Value)>,
+        states: Vec<(u64, serde_json::Value)>,
+        failures: Vec<String>,
+    }
+    let seen: Vec<Seen> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..THREADS)
+            .map(|t| {
+                scope.spawn(move || {
+                    let mut seen = Seen::default();
+                    for j in 0..PER_THREAD {
+                        let (what, r) = match (t + j) % 4 {
+                            0 => {
+                                let body = serde_json::json!({ "tracks": save_tracks(t, j) }).to_string();
+                                let h = [("Content-Type", "application/json")];
+                                ("save", request(port, "POST", "/api/save", &h, body.as_bytes()))
+                            }
+                            1 => ("state", request(port, "GET", "/api/state", &[], b"")),
+                            2 => (
+                                "frame",
+                                request(port, "GET", &format!("/api/frame/{}", j % FRAMES), &[], b""),
+                            ),
+                            _ => ("info", request(port, "GET", "/api/info", &[], b"")),
+                        };
+                        let ok = r.status == 200
+                            && match what {
+                                "save" => {
+                                    let rev = r.json()["revision"].as_u64().unwrap();
+                                    seen.saves.push((rev, save_tracks(t, j)));
+                                    true
+                                }
+                                "state" => {
+                                    let v = r.json();
+                                    seen.states.push((v["revision"].as_u64().unwrap(), v["tracks"].clone()));
+                                    true
+                                }
+                                "frame" => r.body.starts_with(b"\x89PNG\r\n\x1a\n"),
+                                _ => r.json()["frames"] == FRAMES,
+                            };
+                        if !ok {
+                            seen.failures.push(format!(
+                                "thread {t} request {j} ({what}): {} {}",
+                                r.status,
+                                String::from_utf8_lossy(&r.body)
+                            ));
+                        }
+                    }
+                    seen
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let elapsed = start.elapsed();
+    eprintln!("1,000 requests, 50 at a time: {elapsed:.2?}");
+
+    let failures: Vec<&String> = seen.iter().flat_map(|s| &s.failures).collect();
+    assert!(
+        failures.is_empty(),
+        "{} failed, e.g. {:?}",
+        failures.len(),
+        &failures[..failures.len().min(3)]
+    );
+    // Every save was applied exactly once, one after another: the revisions they were given
+    // are 1 to 250, each once (a lost or merged save would leave a gap or a repeat).
+    let mut saves: Vec<(u64, serde_json::Value)> = seen.iter().flat_map(|s| s.saves.clone()).collect();
+    saves.sort_by_key(|(rev, _)| *rev);
+    let n = (THREADS * PER_THREAD / 4) as u64;
+    assert_eq!(
+        saves.iter().map(|(rev, _)| *rev).collect::<Vec<_>>(),
+        (1..=n).collect::<Vec<_>>()
+    );
+    // Every read saw exactly one save's tracks, the one of the revision it was told: never
+    // a mixture, never a save that was not acknowledged.
+    for (rev, tracks) in seen.iter().flat_map(|s| &s.states) {
+        let want = match rev {
+            0 => serde_json::json!([]),
+            r => saves[*r as usize - 1].1.clone(),
+        };
+        assert_eq!(tracks, &want, "state read at revision {rev}");
+    }
+    // What stays is the last save, in the server and in both files.
+    let (last_rev, last) = saves.last().unwrap().clone();
+    let state = server.get("/api/state").json();
+    assert_eq!((state["revision"].as_u64(), &state["tracks"]), (Some(last_rev), &last));
+    let keys: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/gt.txt.keys.json")).unwrap()).unwrap();
+    assert_eq!(keys["tracks"], last);
+    let rows = parse_mot(&gt, &std::fs::read_to_string(&gt).unwrap()).unwrap().rows;
+    let key = &last[0]["keys"][0];
+    let (f0, cx) = (key["frame"].as_u64().unwrap() as usize, key["cx"].as_f64().unwrap());
+    // The one keyframe's box, held from its frame to the last.
+    assert_eq!(rows.len(), FRAMES - f0);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!((r.frame, r.id), (f0 + i, last[0]["id"].as_i64().unwrap()));
+        // Boxes are written rounded to 1/1000 px: within half of that of cx − w/2.
+        assert!((r.bbox.left - (cx - 2.0)).abs() <= 5e-4, "{:?}", r.bbox);
+        assert_eq!((r.bbox.top, r.bbox.width, r.bbox.height), (2.0, 4.0, 2.0));
+    }
+    // Nothing but the two outputs was written, and no temporary file is left.
+    assert_eq!(tree(dir.path()), expected_tree(FRAMES));
+    // A bound for CI, far above the ~1–3 s this takes on 2 shared cores (a deadlock or a
+    // per-request stall would blow it).
+    assert!(elapsed < Duration::from_secs(60), "{elapsed:?}");
+}
+
+/// Sends `bytes` as they are and reads the answer to the end; the writing goes on in its own
+/// thread, so that a server that answers before reading everything cannot stall the test.
+fn raw_request(port: u16, bytes: Vec<u8>) -> Reply {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut w = s.try_clone().unwrap();
+    let writer = std::thread::spawn(move || {
+        // The server may close early (after answering); that is not the test's concern.
+        let _ = w.write_all(&bytes);
+        let _ = w.shutdown(std::net::Shutdown::Write);
+    });
+    let mut raw = Vec::new();
+    let _ = s.read_to_end(&mut raw);
+    writer.join().unwrap();
+    parse_reply(&raw)
+}
+
+#[test]
+fn each_bad_request_class_gets_4xx_and_the_next_request_is_served() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    write_frames(&frames, 4, 8, 8);
+    let gt = dir.path().join("out/gt.txt");
+    let server = Server::start(&[s(&frames), "--out", s(&gt)]);
+    let port = server.port;
+    let json = ("Content-Type", "application/json");
+    let good = br#"{"tracks":[{"id":1,"keys":[{"frame":0,"cx":2,"cy":2,"w":2,"h":2}]}]}"#;
+    let revision = std::cell::Cell::new(0u64);
+    // After each refusal, a read and a save go through as if nothing had happened.
+    let still_serves = |what: &str| {
+        let r = server.get("/api/state");
+        assert_eq!(r.status, 200, "after {what}: {}", r.error());
+        assert_eq!(
+            r.json()["revision"],
+            revision.get(),
+            "after {what}: the refusal changed nothing"
+        );
+        let r = server.request("POST", "/api/save", &[json], good);
+        assert_eq!(r.status, 200, "after {what}: {}", r.error());
+        revision.set(revision.get() + 1);
+        assert_eq!(r.json()["revision"], revision.get());
+    };
+
+    let host = |h: String| ("Host", h);
+    let wrong_hosts = [
+        "attacker.example".to_string(),
+        format!("127.0.0.1:{}", port.wrapping_add(1)),
+        format!("127.0.0.1:{port}.attacker.example"),
+        format!("attacker.example:{port}"),
+        String::new(),
+    ];
+    for h in wrong_hosts {
+        let (k, v) = host(h.clone());
+        let r = server.request("GET", "/api/state", &[(k, &v)], b"");
+        assert_eq!(r.status, 403, "Host {h:?}");
+        still_serves(&format!("Host {h:?}"));
+    }
+    // No Host at all (HTTP/1.0 allows leaving it out).
+    let r = raw_request(port, b"GET /api/state HTTP/1.0\r\n\r\n".to_vec());
+    assert_eq!(r.status, 403);
+    still_serves("no Host");
+
+    for origin in [
+        "http://attacker.example".to_string(),
+        "null".to_string(),
+        format!("https://127.0.0.1:{port}"),
+        format!("http://127.0.0.1:{port}.attacker.example"),
+        format!("http://127.0.0.1:{port}/"),
+    ] {
+        let r = server.request("POST", "/api/save", &[json, ("Origin", &origin)], good);
+        assert_eq!(r.status, 403, "Origin {origin:?}");
+        still_serves(&format!("Origin {origin:?}"));
+    }
+
+    // Over the limit by the declared length (refused unread), and by what is actually sent
+    // without declaring a length (chunked; refused once the limit is passed).
+    let r = server.request("POST", "/api/save", &[json, ("Content-Length", "67108865")], b"");
+    assert_eq!(r.status, 413, "{}", r.error());
+    still_serves("a declared length over the limit");
+    let max_body = server.get("/api/info").json()["max_body"].as_u64().unwrap() as usize;
+    let mut chunked = format!(
+        "POST /api/save HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: application/json\r\n\
+         Transfer-Encoding: chunked\r\nConnection: close\r\n\r\n"
+    )
+    .into_bytes();
+    let chunk = vec![b' '; 1 << 20];
+    for _ in 0..=max_body / chunk.len() {
+        chunked.extend_from_slice(format!("{:x}\r\n", chunk.len()).as_bytes());
+        chunked.extend_from_slice(&chunk);
+        chunked.extend_from_slice(b"\r\n");
+    }
+    chunked.extend_from_slice(b"0\r\n\r\n");
+    let r = raw_request(port, chunked);
+    assert_eq!(r.status, 413, "{}", r.error());
+    still_serves("a chunked body over the limit");
+
+    let r = server.request("POST", "/api/save", &[("Content-Type", "text/plain")], good);
+    assert_eq!(r.status, 415);
+    still_serves("a body that is not JSON by its type");
+
+    let deep = "[".repeat(100_000);
+    let deep_tracks = format!(r#"{{"tracks":{}"#, "[".repeat(10_000));
+    let malformed: [&[u8]; 9] = [
+        b"",
+        b"{",
+        b"\xff\xfe{\"tracks\":[]}",
+        b"{\"tracks\":[]}\0",
+        b"{\"tracks\":[],\"tracks\":[]}",
+        b"{\"tracks\":[{\"id\":1e400,\"keys\":[]}]}",
+        br#"{"tracks":[{"id":1,"keys":[{"frame":18446744073709551616,"absent":true}]}]}"#,
+        deep.as_bytes(),
+        deep_tracks.as_bytes(),
+    ];
+    for body in malformed {
+        let r = server.request("POST", "/api/save", &[json], body);
+        let shown = String::from_utf8_lossy(&body[..body.len().min(40)]).into_owned();
+        assert_eq!(r.status, 400, "{shown}");
+        assert!(
+            r.error().starts_with("not a valid save request"),
+            "{shown}: {}",
+            r.error()
+        );
+        still_serves(&format!("malformed JSON {shown:?}"));
+    }
+
+    // No route takes a path from the client: traversals name nothing.
+    for path in [
+        "/../../etc/passwd",
+        "/%2e%2e/%2e%2e/etc/passwd",
+        "/api/frame/..%2f..%2fCargo.toml",
+        "/api/frame/0/../../../../etc/passwd",
+        "//etc/passwd",
+        "/app.js/../../Cargo.toml",
+        "/..\\..\\Cargo.toml",
+        "/api/../../out/gt.txt",
+    ] {
+        let r = server.get(path);
+        assert_eq!(r.status, 404, "GET {path}");
+        still_serves(&format!("GET {path}"));
+    }
+    for path in [
+        "/api/save/../../../evil.txt",
+        "/api/save/%2e%2e%2fevil.txt",
+        "/out/gt.txt",
+    ] {
+        let r = server.request("POST", path, &[json], good);
+        assert_eq!(r.status, 404, "POST {path}");
+        still_serves(&format!("POST {path}"));
+    }
+    // A query is no way to choose the file either: the save goes to --out as ever.
+    let r = server.request("POST", "/api/save?out=../evil.txt&path=/tmp/evil.txt", &[json], good);
+    assert_eq!(r.status, 200, "{}", r.error());
+    revision.set(revision.get() + 1);
+    assert_eq!(r.json()["out"].as_str(), Some(s(&gt)));
+    for method in ["PUT", "DELETE", "PATCH"] {
+        assert_eq!(
+            server.request(method, "/api/save", &[json], good).status,
+            405,
+            "{method}"
+        );
+        still_serves(method);
+    }
+
+    // Every good save went through (revision counted them) and nothing was written but the
+    // two outputs.
+    assert_eq!(server.get("/api/state").json()["revision"], revision.get());
+    assert_eq!(tree(dir.path()), expected_tree(4));
 }

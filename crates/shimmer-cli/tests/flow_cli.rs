@@ -118,6 +118,54 @@ fn frame_range_numbers_fields_in_the_input_and_hs_options_apply() {
 }
 
 #[test]
+fn dis_method_and_presets_apply() {
+    let tmp = tempfile::tempdir().unwrap();
+    let frames = tmp.path().join("frames");
+    let out = tmp.path().join("out");
+    moving_frames(&frames, (0.5, 0.25));
+    let (f, o) = (frames.to_str().unwrap(), out.to_str().unwrap());
+    let r = shimmer(&["-q", "flow", f, "--out", o, "--method", "dis", "--dis-preset", "medium"]);
+    assert!(r.status.success(), "{}", text(&r));
+    assert!(out.join("flow/000001.flo").is_file() && out.join("flow/000002.flo").is_file());
+    let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(rec["parameters"]["flow"]["method"], "dis");
+    // OpenCV's PRESET_MEDIUM.
+    let dis = &rec["parameters"]["flow"]["dis"];
+    assert_eq!(
+        (dis["patch_stride"].as_u64(), dis["finest_scale"].as_u64()),
+        (Some(3), Some(1))
+    );
+    assert_eq!(dis["grad_descent_iterations"], 25);
+    // Without --dis-preset: fast (OpenCV's default).
+    let out2 = tmp.path().join("out2");
+    let r = shimmer(&["-q", "flow", f, "--out", out2.to_str().unwrap(), "--method", "dis"]);
+    assert!(r.status.success(), "{}", text(&r));
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("run.json")).unwrap()).unwrap();
+    assert_eq!(rec["parameters"]["flow"]["dis"]["grad_descent_iterations"], 16);
+}
+
+#[test]
+fn detect_takes_dis_from_the_flag_and_the_config_file() {
+    let r = shimmer(&["detect", "--print-config", "--flow", "dis"]);
+    assert!(r.status.success(), "{}", text(&r));
+    let cfg: shimmer::pipeline::PipelineConfig = toml::from_str(&String::from_utf8(r.stdout).unwrap()).unwrap();
+    assert_eq!(cfg.flow.method, shimmer::flow::FlowMethod::Dis);
+    assert_eq!(cfg.flow.dis, shimmer::flow::DisParams::default());
+    let cfg: shimmer::pipeline::PipelineConfig =
+        toml::from_str("[flow]\nmethod = \"dis\"\n\n[flow.dis]\npatch_stride = 3\nfinest_scale = 1\n").unwrap();
+    assert_eq!(cfg.flow.method, shimmer::flow::FlowMethod::Dis);
+    assert_eq!(
+        (
+            cfg.flow.dis.patch_stride,
+            cfg.flow.dis.finest_scale,
+            cfg.flow.dis.patch_size
+        ),
+        (3, 1, 8)
+    );
+}
+
+#[test]
 fn bad_flow_input_exits_2_with_one_line() {
     let tmp = tempfile::tempdir().unwrap();
     let frames = tmp.path().join("frames");
@@ -134,6 +182,16 @@ fn bad_flow_input_exits_2_with_one_line() {
         (
             vec!["flow", f, "--out", o, "--method", "hs", "--theta", "0.2"],
             "--theta does not apply",
+        ),
+        (
+            vec![
+                "flow", f, "--out", o, "--method", "dis", "--lambda", "0.1", "--warps", "2",
+            ],
+            "--lambda, --warps do not apply to --method dis",
+        ),
+        (
+            vec!["flow", f, "--out", o, "--dis-preset", "fast"],
+            "--dis-preset does not apply to --method tvl1",
         ),
         (vec!["flow", f, "--out", o, "--frames", "0:1"], "at least 2"),
         (

@@ -7,13 +7,15 @@
 //! - Horn–Schunck, default parameters: EPE ≤ 0.55 px (the bound; IPOL's C code with
 //!   150 iterations 0.515, shimmer 0.515) and AAE ≤ 6.9° (IPOL 6.43°, shimmer 6.44°).
 //!
+//! - DIS, OpenCV's presets: see `dis_middlebury_mean_epe_per_preset`.
+//!
 //! The AAE bounds leave about 6 % over the reference for f32 rounding across platforms.
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use shimmer::core::{is_known_flow, Flow, Image};
-use shimmer::flow::{flow_accuracy, FlowMethod, FlowParams, FlowSolver, TvL1Params};
+use shimmer::flow::{flow_accuracy, DisParams, DisPreset, FlowMethod, FlowParams, FlowSolver, TvL1Params};
 use shimmer::io::flo::read_flo;
 use shimmer::io::read_image;
 
@@ -79,6 +81,48 @@ fn middlebury_mean_errors_match_ipol() {
         eprintln!("{method:?} mean: EPE {epe:.4} AAE {aae:.3}");
         assert!(epe <= max_epe, "{method:?}: mean EPE {epe} > {max_epe}");
         assert!(aae <= max_aae, "{method:?}: mean AAE {aae} > {max_aae}");
+    }
+}
+
+#[test]
+fn dis_middlebury_mean_epe_per_preset() {
+    // Tolerance contract for DIS (mean EPE over the 8 pairs), per OpenCV preset. Measured
+    // (shimmer, and OpenCV 5.1's cv2.DISOpticalFlow on the same files, bench/dis_compare.py):
+    // ultrafast 0.8531 (OpenCV 0.8790), fast 0.7263 (0.7504), medium 0.6058 (0.6043). Bounds:
+    // the requirement, OpenCV's EPE + 0.01 px, and for ultrafast and fast, where
+    // shimmer is below OpenCV, about 2 % over the measured value so that a regression shows
+    // before it reaches OpenCV's level. The computation is the same f32 operations on every
+    // platform (no FMA contraction, no libm), so the margins are for changes, not for noise.
+    let Some(root) = data("middlebury") else { return };
+    let mut seqs: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("flow10.flo").is_file())
+        .collect();
+    seqs.sort();
+    assert_eq!(seqs.len(), 8, "the 8 Middlebury pairs with ground truth");
+    let pairs: Vec<_> = seqs
+        .iter()
+        .map(|s| pair(s, "frame10.png", "frame11.png", "flow10.flo"))
+        .collect();
+    for (preset, max_epe) in [
+        (DisPreset::UltraFast, 0.87),
+        (DisPreset::Fast, 0.74),
+        (DisPreset::Medium, 0.6143),
+    ] {
+        let s = FlowSolver::new(&FlowParams {
+            method: FlowMethod::Dis,
+            dis: DisParams::preset(preset),
+            ..FlowParams::default()
+        })
+        .unwrap();
+        let acc: Vec<_> = pairs
+            .par_iter()
+            .map(|(i0, i1, t)| flow_accuracy(t, &s.compute(i0, i1).unwrap()).unwrap())
+            .collect();
+        let epe = acc.iter().map(|a| a.epe).sum::<f64>() / 8.0;
+        eprintln!("DIS {preset:?} mean EPE {epe:.4}");
+        assert!(epe <= max_epe, "DIS {preset:?}: mean EPE {epe} > {max_epe}");
     }
 }
 

@@ -7,7 +7,7 @@
 //! Frame numbers in GT.txt count the frames of the selection: with `--frames 10:`, input
 //! frame 10 is GT frame 1, as for every other output of shimmer.
 
-pub mod model;
+pub use shimmer_cli::annotate::model;
 pub mod server;
 
 use std::path::{Path, PathBuf};
@@ -207,7 +207,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         server::prefill(&app, stop.clone());
     }
     server::serve(app.clone(), server, 4, stop);
-    let revision = app.state.lock().expect("state lock").1;
+    let revision = app.state().1;
     ctx.say(if revision == 0 {
         "annotate: stopped; nothing was saved in this session".to_string()
     } else {

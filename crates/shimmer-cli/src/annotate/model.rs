@@ -301,6 +301,38 @@ impl Annotations {
     }
 }
 
+/// The body of a save (`POST /api/save`): `{"tracks": [...]}`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaveRequest {
+    /// The tracks, as the page holds them.
+    pub tracks: Vec<TrackDoc>,
+}
+
+/// The annotations a save's body gives, for a sequence of `frames` frames: the JSON of a
+/// [`SaveRequest`], validated by [`Annotations::from_docs`]. Any byte string gives either
+/// annotations or a one-line reason (the server's 400 answer); nothing here panics.
+pub fn parse_save(body: &[u8], frames: usize) -> Result<Annotations, BadInput> {
+    let parsed: SaveRequest = serde_json::from_slice(body)
+        .map_err(|e| BadInput(format!("not a valid save request: {}", escape_controls(&e.to_string()))))?;
+    Annotations::from_docs(parsed.tracks, frames)
+}
+
+/// `s` with its control characters escaped (`\n`, `\u{c}`): serde_json's messages quote
+/// unknown field names as they are, and a name may hold a newline (found by fuzzing:
+/// `crash-39e71729…` in the annotate_save corpus).
+fn escape_controls(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 /// Finite coordinates within ±[`MAX_COORD`], positive sizes.
 fn check_box(b: &KeyBox) -> Result<(), String> {
     for (name, v) in [("cx", b.cx), ("cy", b.cy), ("w", b.w), ("h", b.h)] {

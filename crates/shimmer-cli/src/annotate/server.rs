@@ -13,21 +13,29 @@
 //! Requests whose `Host` (or `Origin`) is not this server's loopback address are refused
 //! (403), so a web page elsewhere cannot reach the server through DNS rebinding; saves must be
 //! `application/json`, which a cross-site form cannot send.
+//!
+//! One request cannot harm the next: a handler that panics (a bug) is answered 500 and the
+//! worker goes on ([`handle`] catches the unwind), and the locks it held are taken back
+//! rather than left poisoned. That is safe because of how the state changes: a save builds
+//! the new annotations and writes both files before it touches the state, then replaces the
+//! annotations and the revision together, so a panic at any point leaves the state as it was
+//! (the frame cache, the only other shared thing, is emptied instead, see [`FrameCache`]).
 
 use std::collections::{HashMap, VecDeque};
 use std::io::{Cursor, Read};
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use image::{ImageBuffer, ImageFormat, Luma};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use shimmer::io::mot::{write_mot, MotFile};
 use shimmer::io::{write_bytes_atomic, Sequence};
 use tiny_http::{Header, Method, Request, Response, Server};
 
-use super::model::{Annotations, TrackDoc, DEFAULT_BOX};
+use super::model::{parse_save, Annotations, TrackDoc, DEFAULT_BOX};
 use super::KeysFile;
 
 /// Largest accepted body of a save, in bytes (a million keyframes fit).
@@ -51,12 +59,24 @@ pub struct App {
     pub keys_path: PathBuf,
     /// The keys file's header (sequence description), written with every save.
     pub keys_meta: KeysFile,
-    /// Annotations as last saved or loaded, and their revision (0 = loaded, never saved).
+    /// Annotations as last saved or loaded, and their revision (0 = loaded, never saved);
+    /// take it with [`App::state`].
     pub state: Mutex<(Annotations, u64)>,
     /// `host:port` values accepted in the `Host` header.
     pub hosts: Vec<String>,
     /// Encoded frames.
     pub cache: FrameCache,
+}
+
+impl App {
+    /// The state, locked. A handler that panicked while holding the lock changed nothing
+    /// (see the module docs), so a poisoned lock is taken back as it is.
+    pub fn state(&self) -> MutexGuard<'_, (Annotations, u64)> {
+        self.state.lock().unwrap_or_else(|poisoned| {
+            self.state.clear_poison();
+            poisoned.into_inner()
+        })
+    }
 }
 
 #[derive(Serialize)]
@@ -78,12 +98,6 @@ struct State<'a> {
     tracks: &'a [TrackDoc],
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SaveRequest {
-    tracks: Vec<TrackDoc>,
-}
-
 /// Runs `workers` threads answering requests until `stop` is set; returns when all are done.
 pub fn serve(app: Arc<App>, server: Arc<Server>, workers: usize, stop: Arc<AtomicBool>) {
     let handles: Vec<_> = (0..workers)
@@ -94,7 +108,10 @@ pub fn serve(app: Arc<App>, server: Arc<Server>, workers: usize, stop: Arc<Atomi
                     match server.recv_timeout(Duration::from_millis(200)) {
                         Ok(Some(req)) => {
                             // A client that hangs up before the answer is no concern of ours.
-                            let _ = handle(&app, req);
+                            // `handle` answers a panicking route with 500; should answering
+                            // itself panic, the request is dropped (tiny_http then sends 500)
+                            // and this worker still goes on.
+                            let _ = catch_unwind(AssertUnwindSafe(|| handle(&app, req)));
                         }
                         Ok(None) => {}
                         Err(_) => break,
@@ -145,8 +162,15 @@ fn header_value<'a>(req: &'a Request, name: &str) -> Option<&'a str> {
         .map(|h| h.value.as_str())
 }
 
+/// Answers one request. A route that panics (a bug) is answered 500, and nothing it did
+/// outlives it: see the module docs.
 fn handle(app: &App, mut req: Request) -> std::io::Result<()> {
-    let resp = route(app, &mut req);
+    let resp = catch_unwind(AssertUnwindSafe(|| route(app, &mut req))).unwrap_or_else(|_| {
+        error(
+            500,
+            "internal error while answering this request (a bug in shimmer); the server goes on",
+        )
+    });
     req.respond(resp)
 }
 
@@ -170,7 +194,7 @@ fn route(app: &App, req: &mut Request) -> Reply {
         "/app.css" if get => reply(200, "text/css; charset=utf-8", APP_CSS.into()),
         "/api/info" if get => info(app),
         "/api/state" if get => {
-            let st = app.state.lock().expect("state lock");
+            let st = app.state();
             json(
                 200,
                 &State {
@@ -180,6 +204,12 @@ fn route(app: &App, req: &mut Request) -> Reply {
             )
         }
         "/api/save" if method == Method::Post => save(app, req),
+        // Tests only: a handler with a bug, that panics while it holds the state lock.
+        #[cfg(test)]
+        "/api/test/panic" => {
+            let _st = app.state();
+            panic!("a test route that panics while holding the state lock");
+        }
         p if get && p.starts_with("/api/frame/") => frame(app, &p["/api/frame/".len()..]),
         "/" | "/index.html" | "/app.js" | "/model.js" | "/app.css" | "/api/info" | "/api/state" | "/api/save" => {
             error(405, format!("{method} is not allowed on {path}"))
@@ -244,19 +274,16 @@ fn save(app: &App, req: &mut Request) -> Reply {
     if body.len() > MAX_BODY {
         return error(413, format!("body over the limit of {MAX_BODY} bytes"));
     }
-    let parsed: SaveRequest = match serde_json::from_slice(&body) {
-        Ok(p) => p,
-        Err(e) => return error(400, format!("not a valid save request: {e}")),
-    };
-    let ann = match Annotations::from_docs(parsed.tracks, app.seq.len()) {
+    let ann = match parse_save(&body, app.seq.len()) {
         Ok(a) => a,
         Err(e) => return error(400, e.0),
     };
-    let mut st = app.state.lock().expect("state lock");
+    // The lock is held while the files are written, so that saves reach the disk in the order
+    // of their revisions; the state changes only once both files are written.
+    let mut st = app.state();
     match write_files(app, &ann) {
         Ok(rows) => {
-            st.0 = ann;
-            st.1 += 1;
+            *st = (ann, st.1 + 1);
             json(
                 200,
                 &serde_json::json!({ "revision": st.1, "rows": rows, "out": app.out.display().to_string() }),
@@ -278,7 +305,8 @@ pub fn write_files(app: &App, ann: &Annotations) -> anyhow::Result<usize> {
     Ok(n)
 }
 
-/// Encoded PNG frames, most recently used last, within [`CACHE_BYTES`].
+/// Encoded PNG frames, most recently used last, within [`CACHE_BYTES`]. Should a panic
+/// leave its lock poisoned, it is emptied (it is only a cache) and goes on.
 #[derive(Default)]
 pub struct FrameCache {
     inner: Mutex<CacheInner>,
@@ -303,8 +331,18 @@ impl FrameCache {
         Ok(png)
     }
 
+    /// The cache, locked; emptied if a panic left it poisoned (half-updated, perhaps).
+    fn lock(&self) -> MutexGuard<'_, CacheInner> {
+        self.inner.lock().unwrap_or_else(|poisoned| {
+            self.inner.clear_poison();
+            let mut c = poisoned.into_inner();
+            *c = CacheInner::default();
+            c
+        })
+    }
+
     fn get(&self, k: usize) -> Option<Arc<Vec<u8>>> {
-        let mut c = self.inner.lock().expect("cache lock");
+        let mut c = self.lock();
         let png = c.map.get(&k).cloned()?;
         c.order.retain(|&j| j != k);
         c.order.push_back(k);
@@ -314,7 +352,7 @@ impl FrameCache {
     /// Inserts a frame; with `evict`, older frames make room, otherwise a full cache refuses
     /// it (and says so by returning false).
     pub fn insert(&self, k: usize, png: Arc<Vec<u8>>, evict: bool) -> bool {
-        let mut c = self.inner.lock().expect("cache lock");
+        let mut c = self.lock();
         if c.map.contains_key(&k) {
             return true;
         }
@@ -363,3 +401,7 @@ pub fn encode_png(img: &shimmer::core::Image) -> anyhow::Result<Vec<u8>> {
     buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)?;
     Ok(out)
 }
+
+#[cfg(test)]
+#[path = "server_tests.rs"]
+mod tests;

@@ -134,7 +134,14 @@ struct DegradeOptions {
 /// Reads and checks a manifest; every error names the manifest and, where it can, the case.
 pub fn read_manifest(path: &Path) -> anyhow::Result<Vec<Case>> {
     let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
-    let raw: RawManifest = toml::from_str(&text)
+    parse_manifest(path, &text)
+}
+
+/// Parses and checks a manifest's text; `path` names it in errors and is the folder that
+/// relative paths are resolved against (nothing is read: paths are only joined). Every error
+/// is bad input (exit code 2), one line.
+pub fn parse_manifest(path: &Path, text: &str) -> anyhow::Result<Vec<Case>> {
+    let raw: RawManifest = toml::from_str(text)
         .map_err(|e| bad_input(format!("{}: {}", path.display(), e.to_string().replace('\n', " "))))?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mut names = BTreeSet::new();

@@ -1,7 +1,8 @@
 //! `shimmer eval`: the pipeline on every case of a manifest, scored, with a table per split.
 
-mod manifest;
 mod report;
+
+use shimmer_cli::eval::manifest;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,7 +17,7 @@ use shimmer::io::mot::{track_rows, write_mot, MotFile, MotRow};
 use shimmer::io::{read_label_folder, write_bytes_atomic, Sequence};
 use shimmer::metrics::{mask_scores, MaskScores, MotParams};
 use shimmer::pipeline::{Pipeline, PipelineConfig, PipelineOutput};
-use shimmer::simulate::{degrade, render_scene, LABEL_OBJECT0};
+use shimmer::simulate::{degrade, object_of_label, render_scene};
 
 use crate::common::{bad_input, Context};
 pub use manifest::{read_manifest, Case, Kind, Source, Split};
@@ -141,15 +142,8 @@ fn load(case: &Case) -> anyhow::Result<Loaded> {
             let masks = sim
                 .labels
                 .iter()
-                .map(|l| {
-                    l.mapv(|v| {
-                        if v >= LABEL_OBJECT0 {
-                            u32::from(v - LABEL_OBJECT0) + 1
-                        } else {
-                            0
-                        }
-                    })
-                })
+                // Objects only: the near layer and dust are not objects.
+                .map(|l| l.mapv(|v| object_of_label(v).map_or(0, |id| u32::try_from(id).unwrap_or(u32::MAX))))
                 .collect();
             // The frames as `simulate scene` writes them (8-bit PNG), so that a case gives what
             // `simulate scene` + `detect` give on the written sequence.

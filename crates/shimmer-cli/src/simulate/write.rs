@@ -9,7 +9,7 @@ use shimmer::core::{Flow, Image};
 use shimmer::io::mot::{track_rows, write_mot, MotFile};
 use shimmer::io::{flo::write_flo, write_bytes_atomic, write_png, BitDepth};
 use shimmer::motion::RigidMotion;
-use shimmer::simulate::{self, SceneParams, SimulatedFrame, SimulatedSequence};
+use shimmer::simulate::{self, NearStyle, SceneParams, SimulatedFrame, SimulatedSequence};
 
 /// A file to write, with the data it needs.
 pub(super) type Job = Box<dyn FnOnce() -> anyhow::Result<()> + Send>;
@@ -74,8 +74,23 @@ impl WriterPool {
     }
 }
 
-/// The writes of one simulated frame, as jobs.
-pub(super) fn frame_jobs(out: &Path, f: SimulatedFrame, depth: BitDepth) -> Vec<Job> {
+/// Where the layered camera flow goes (written for poles and billboards only: see
+/// [`writes_layered`]).
+pub(super) const LAYERED: &str = "truth/camera_layered";
+
+/// The near layer's depth ratio when a scene writes `truth/camera_layered/`: with a near layer
+/// of poles or billboards. Scenes with the fence keep the layout they had before the other
+/// styles existed (their files stay byte-identical); the library gives their layered flow all
+/// the same (`simulate::layered_camera_flow`).
+pub(super) fn writes_layered(params: &SceneParams) -> Option<f64> {
+    params
+        .near_layer
+        .filter(|n| n.style != NearStyle::Fence)
+        .map(|n| n.depth_ratio)
+}
+
+/// The writes of one simulated frame, as jobs (`layered`: [`writes_layered`]).
+pub(super) fn frame_jobs(out: &Path, f: SimulatedFrame, depth: BitDepth, layered: Option<f64>) -> Vec<Job> {
     let k = f.index;
     let path = |dir: &str, ext: &str| out.join(dir).join(name(k, ext));
     let mut jobs: Vec<Job> = Vec::with_capacity(6);
@@ -92,6 +107,12 @@ pub(super) fn frame_jobs(out: &Path, f: SimulatedFrame, depth: BitDepth) -> Vec<
     if let Some(m) = f.camera {
         let (p, (h, w)) = (path("truth/camera", "flo"), f.labels.dim());
         jobs.push(Box::new(move || Ok(write_flo(&p, &m.flow(h, w))?)));
+    }
+    if let (Some(d), Some(m)) = (layered, f.camera) {
+        let (p, labels) = (path(LAYERED, "flo"), f.labels.clone());
+        jobs.push(Box::new(move || {
+            Ok(write_flo(&p, &simulate::layered_camera_flow(&m, &labels, d))?)
+        }));
     }
     if let Some(o) = f.occlusion {
         let p = path("truth/occlusion", "png");
@@ -115,8 +136,10 @@ const LAYOUT: [(&str, &str); 6] = [
     ("truth/occlusion", "png"),
 ];
 
-pub(super) fn create_layout(out: &Path) -> anyhow::Result<()> {
-    for (dir, _) in LAYOUT {
+/// Creates the layout's folders (and `truth/camera_layered/` when `layered`).
+pub(super) fn create_layout(out: &Path, layered: bool) -> anyhow::Result<()> {
+    let extra = layered.then_some(LAYERED);
+    for dir in LAYOUT.iter().map(|(d, _)| *d).chain(extra) {
         let d = out.join(dir);
         std::fs::create_dir_all(&d).with_context(|| format!("{}: cannot create folder", d.display()))?;
     }
@@ -161,9 +184,11 @@ pub fn write_frame(
 }
 
 /// Removes numbered files a previous, longer run left in the layout's folders (only names
-/// this command writes: `NNNNNN.png` / `NNNNNN.flo` past the frames written now).
-pub(super) fn remove_stale(out: &Path, frames: usize) -> anyhow::Result<()> {
-    for (dir, ext) in LAYOUT {
+/// this command writes: `NNNNNN.png` / `NNNNNN.flo` past the frames written now; in
+/// `truth/camera_layered/`, every one when this run does not write it).
+pub(super) fn remove_stale(out: &Path, frames: usize, layered: bool) -> anyhow::Result<()> {
+    let extra = (LAYERED, "flo");
+    for (dir, ext) in LAYOUT.iter().copied().chain(std::iter::once(extra)) {
         let d = out.join(dir);
         let Ok(entries) = std::fs::read_dir(&d) else { continue };
         for e in entries.flatten() {
@@ -176,6 +201,8 @@ pub(super) fn remove_stale(out: &Path, frames: usize) -> anyhow::Result<()> {
                 let idx: usize = stem.parse().unwrap_or(0);
                 let limit = if dir == "frames" || dir == "clean" || dir == "truth/tilt" {
                     frames
+                } else if dir == LAYERED && !layered {
+                    0
                 } else {
                     frames.saturating_sub(1)
                 };
@@ -239,7 +266,8 @@ pub fn write_simulation(
     depth: BitDepth,
     preset: Option<&str>,
 ) -> anyhow::Result<()> {
-    create_layout(out)?;
+    let layered = writes_layered(&sim.params).is_some();
+    create_layout(out, layered)?;
     for k in 0..sim.frames.len() {
         write_frame(
             out,
@@ -252,8 +280,11 @@ pub fn write_simulation(
             sim.occlusion.get(k),
             depth,
         )?;
+        if layered && k < sim.camera.len() {
+            write_flo(&out.join(LAYERED).join(name(k, "flo")), &sim.camera_flow_layered(k))?;
+        }
     }
-    remove_stale(out, sim.frames.len())?;
+    remove_stale(out, sim.frames.len(), layered)?;
     write_mot(&out.join("gt.txt"), &MotFile::new(track_rows(&sim.tracks)))?;
     let desc = scene_description(
         &sim.params,

@@ -141,6 +141,33 @@ impl Detector {
             .collect())
     }
 
+    /// The magnitudes field `i` of `flows` is detected on: `|Ṽ_i|`, or with
+    /// [`DetectParams::integrate`] `= n > 1` the magnitude of the mean of the `n` fields
+    /// centred on `i` (those inside the clip).
+    pub fn field_magnitude(&self, flows: &FlowVolume, i: usize) -> Array2<f32> {
+        match self.field_mean(flows, i) {
+            Some(mean) => mean.mapv(|z| z.norm()),
+            None => flows.plane(i).mapv(|z| z.norm()),
+        }
+    }
+
+    /// With [`DetectParams::integrate`] `= n > 1`, the mean of the `n` fields of `volume`
+    /// centred on field `i` (those inside the clip); `None` without integration.
+    fn field_mean(&self, volume: &FlowVolume, i: usize) -> Option<Array2<Complex>> {
+        let half = self.params.integrate / 2;
+        if half == 0 || volume.len() < 2 {
+            return None;
+        }
+        let (lo, hi) = (i.saturating_sub(half), (i + half).min(volume.len() - 1));
+        let mut sum = volume.plane(lo).to_owned();
+        for j in lo + 1..=hi {
+            sum += &volume.plane(j);
+        }
+        let n = (hi - lo + 1) as f32;
+        sum.mapv_inplace(|z| z / n);
+        Some(sum)
+    }
+
     /// Detections on a `T × H × W` volume of magnitudes (field `i` gives frame `i`).
     pub fn detect_magnitudes(&self, magnitudes: ArrayView3<'_, f32>) -> Result<VolumeDetections, Error> {
         let th = self.thresholds(magnitudes)?;
@@ -181,8 +208,7 @@ impl Detector {
                 }
             }
         }
-        let data = flows.as_complex();
-        let magnitude = |i: usize| data.index_axis(Axis(0), i).mapv(|z| z.norm());
+        let magnitude = |i: usize| self.field_magnitude(flows, i);
         // The robust statistics need every field's magnitudes at once: they are computed once
         // and kept for the statistics and the detection. The paper's need only each field's
         // summary: each field's magnitudes are made where they are used and dropped.
@@ -208,7 +234,13 @@ impl Detector {
         let per_field = (0..flows.len())
             .into_par_iter()
             .map(|i| {
-                let planes = motion.map(|m| (m.image.plane(i), m.camera.plane(i)));
+                // Region flows over the same fields as the magnitudes: with integration, the
+                // windowed means of the optical and camera flows.
+                let means = motion.and_then(|m| Some((self.field_mean(m.image, i)?, self.field_mean(m.camera, i)?)));
+                let planes = match &means {
+                    Some((v, c)) => Some((v.view(), c.view())),
+                    None => motion.map(|m| (m.image.plane(i), m.camera.plane(i))),
+                };
                 self.detect_field(i, field(i).view(), &th[i], planes)
             })
             .collect::<Result<Vec<_>, _>>()?;

@@ -312,3 +312,74 @@ fn detections_carry_their_region_flows() {
         )
     );
 }
+
+/// Turbulence-like flow whose direction flips from field to field (its sum over two fields
+/// cancels), uniform in [−1, 1]² px, and a slow object: a 12 × 12 square moving right by
+/// 0.5 px a field with flow (1, 0) px, under the same flipping noise.
+fn flickering(t: usize) -> FlowVolume {
+    let mut rng = Lcg(9);
+    let mut vol = FlowVolume::zeros(t, H, W);
+    let planes = vol.as_complex_mut();
+    let noise: Vec<Complex> = (0..H * W)
+        .map(|_| Complex::new(2.0 * rng.next() - 1.0, 2.0 * rng.next() - 1.0))
+        .collect();
+    for i in 0..t {
+        let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+        let c0 = 20 + i / 2;
+        for r in 0..H {
+            for c in 0..W {
+                let mut z = noise[r * W + c] * s;
+                if (26..38).contains(&r) && (c0..c0 + 12).contains(&c) {
+                    z += Complex::new(1.0, 0.0);
+                }
+                planes[[i, r, c]] = z;
+            }
+        }
+    }
+    vol
+}
+
+#[test]
+fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
+    // Per field the object's |n + 1| ≤ 2.24 px never clears median + 5·1.4826·MAD of the
+    // noise's magnitudes (about 0.77 + 5·1.4826·0.25 ≈ 2.6 px for the uniform square). The
+    // mean over 5 centred fields leaves ±1/5 of the noise (≤ 0.28 px) and the object's 1 px,
+    // far above the threshold: it is found in every field from field 3 on (at the start, the
+    // windows hold 3 and 4 fields, in which this synthetic noise cancels to 1/3 and exactly 0,
+    // and the statistics pooled over fields 0–2 are those of a mixture: field 2's threshold
+    // is 1.15 px), its centroid within 3 px of the square's centre (the square moves 2 px over the window;
+    // growing and closing add a pixel or two at the edges).
+    let t = 12;
+    let vol = flickering(t);
+    let plain = Detector::new(DetectParams::default())
+        .unwrap()
+        .detect_flows(&vol)
+        .unwrap();
+    let on_object = |d: &Detection| (d.centroid.1 - 32.0).abs() < 6.0;
+    assert!(
+        plain.detections.iter().filter(|d| on_object(d)).count() == 0,
+        "{:#?}",
+        plain.detections
+    );
+    let params = DetectParams {
+        integrate: 5,
+        ..DetectParams::default()
+    };
+    let integrated = Detector::new(params).unwrap().detect_flows(&vol).unwrap();
+    for i in 3..t {
+        let here: Vec<&Detection> = integrated.detections.iter().filter(|d| d.frame == i).collect();
+        assert_eq!(here.len(), 1, "field {i}: {here:#?}");
+        let cx = 20.0 + (i / 2) as f64 + 6.0;
+        assert!(
+            (here[0].centroid.0 - cx).abs() < 3.0 && (here[0].centroid.1 - 32.0).abs() < 3.0,
+            "{:?}",
+            here[0]
+        );
+    }
+    // An even window has no centre.
+    let even = DetectParams {
+        integrate: 4,
+        ..DetectParams::default()
+    };
+    assert!(Detector::new(even).unwrap_err().to_string().contains("integrate = 4"));
+}

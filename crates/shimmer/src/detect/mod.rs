@@ -81,6 +81,19 @@ pub struct DetectParams {
     /// the default, chosen on the tune split, `docs/choices.md`) or `paper` (mean and standard
     /// deviation, §4.1).
     pub statistics: Statistics,
+    /// Temporal integration (ours, issue 14): each field is detected on the magnitude of the
+    /// mean of the `integrate` fields centred on it (fewer at the clip's ends), `|⟨Ṽ⟩_t|`, not
+    /// on its own `|Ṽ|`. Turbulence's residual flow changes direction from field to field and
+    /// averages out (its sum over `n` fields telescopes to a tilt difference), while an
+    /// object's keeps its direction, so weak or slow objects rise above the threshold; an
+    /// object moving `s` px per field is smeared by about `s·integrate` px along its path.
+    /// Each detection's region flows ([`crate::core::RegionFlow`]) are then measured on the
+    /// same windowed means of the optical and camera flows. Odd, ≥ 1; 1 is the paper's
+    /// detector. Default 1 for now. On the tune split 15 (with `filter.travel = 6`) is best
+    /// (`docs/choices.md`: tune mean F1 0.547 with 1, 0.573 with 5, 0.601 with 9, 0.775 with
+    /// 15, 0.718 with 21; `eval/integrate.toml`), but it loses the short test clips (the
+    /// 24-frame `tiny` preset), so the default changes once those are settled (issue 14).
+    pub integrate: usize,
 }
 
 impl Default for DetectParams {
@@ -93,6 +106,7 @@ impl Default for DetectParams {
             min_area: 10,
             grow_k: 3.0,
             statistics: Statistics::Robust,
+            integrate: 1,
         }
     }
 }
@@ -117,6 +131,13 @@ impl DetectParams {
         }
         if self.min_area == 0 {
             return bad("min_area", "0".into(), "must be at least 1".into());
+        }
+        if self.integrate.is_multiple_of(2) {
+            return bad(
+                "integrate",
+                self.integrate.to_string(),
+                "must be odd (a window centred on the field), 1 for none".into(),
+            );
         }
         Ok(())
     }

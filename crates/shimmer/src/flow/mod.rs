@@ -1,4 +1,4 @@
-//! Dense optical flow between consecutive frames: TV-L1 and Horn–Schunck, coarse to fine.
+//! Dense optical flow between consecutive frames: TV-L1, Horn–Schunck and DIS, coarse to fine.
 //!
 //! - [`TvL1`]: Zach, Pock, Bischof, "A duality based approach for realtime TV-L1 optical
 //!   flow" (DAGM 2007), as described and implemented by Sánchez, Meinhardt-Llopis, Facciolo,
@@ -6,8 +6,13 @@
 //! - [`HornSchunck`]: Horn, Schunck (1981) with warping in a pyramid, as Meinhardt-Llopis,
 //!   Sánchez, Kondermann, "Horn–Schunck Optical Flow with a Multi-Scale Strategy", IPOL 2013,
 //!   <https://doi.org/10.5201/ipol.2013.20>.
+//! - [`Dis`]: Kroeger, Timofte, Dai, Van Gool, "Fast Optical Flow using Dense Inverse Search"
+//!   (ECCV 2016), <https://doi.org/10.1007/978-3-319-46493-0_29>, as OpenCV's
+//!   `cv::DISOpticalFlow`, with its presets ([`DisPreset`]): patch matching by inverse search,
+//!   densification and variational refinement on an area-reduced pyramid of its own (OpenCV's,
+//!   not IPOL's), far faster than the variational solvers and less accurate.
 //!
-//! Both share the coarse-to-fine driver ([`scale_count`] gives its number of levels), the
+//! TV-L1 and Horn–Schunck share the coarse-to-fine driver ([`scale_count`] gives its number of levels), the
 //! bicubic warping and the Gaussian pre-smoothing of the IPOL codes, work in `f32` on frames of
 //! grey levels (any range: the pair is stretched to `[0, 255]` first, as IPOL does) and return
 //! a [`Flow`] with `I1(x + u) ≈ I0(x)`. [`accuracy`] scores a flow against ground truth
@@ -18,12 +23,15 @@
 //! every pixel update is independent of the band split, and sums run in a fixed order.
 
 pub mod accuracy;
+mod dis;
 mod gaussian;
 mod gradient;
 mod horn_schunck;
 mod interpolate;
 mod pyramid;
+mod resize;
 mod tvl1;
+mod variational;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -31,9 +39,39 @@ use serde::{Deserialize, Serialize};
 use crate::core::{Flow, Image, Progress};
 
 pub use accuracy::{flow_accuracy, FlowAccuracy};
+pub use dis::{Dis, DisParams, DisPreset};
 pub use horn_schunck::{HornSchunck, HornSchunckParams};
 pub use pyramid::scale_count;
 pub use tvl1::{TvL1, TvL1Params};
+
+/// Defines `fn $name(args)` that runs `$imp` (which must be `#[inline(always)]`) compiled for
+/// the baseline target or, where the CPU has it (detected at run time), with AVX2. Kernels
+/// vectorise across independent lanes only, never across a sum, so both give bit-identical
+/// results.
+macro_rules! avx2_dispatch {
+    ($(#[$m:meta])* fn $name:ident / $avx:ident => $imp:ident ($($arg:ident : $ty:ty),* $(,)?) $(-> $ret:ty)?) => {
+        $(#[$m])*
+        #[allow(clippy::too_many_arguments)]
+        fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: AVX2 is available on this CPU (detected at run time).
+                    return unsafe { $avx($($arg),*) };
+                }
+            }
+            $imp($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $avx($($arg: $ty),*) $(-> $ret)? {
+            $imp($($arg),*)
+        }
+    };
+}
+pub(crate) use avx2_dispatch;
 
 /// Smallest frame side the solvers accept, in pixels.
 pub const MIN_SIDE: usize = 16;
@@ -171,6 +209,8 @@ pub enum FlowMethod {
     TvL1,
     /// Horn–Schunck ([`HornSchunck`]).
     HornSchunck,
+    /// DIS, dense inverse search ([`Dis`]).
+    Dis,
 }
 
 /// Parameters of the flow stage: the method and each method's parameters (only the chosen
@@ -184,15 +224,19 @@ pub struct FlowParams {
     pub tvl1: TvL1Params,
     /// Horn–Schunck parameters.
     pub horn_schunck: HornSchunckParams,
+    /// DIS parameters.
+    pub dis: DisParams,
 }
 
-/// A validated solver of either method.
+/// A validated solver of any method.
 #[derive(Debug, Clone)]
 pub enum FlowSolver {
     /// TV-L1.
     TvL1(TvL1),
     /// Horn–Schunck.
     HornSchunck(HornSchunck),
+    /// DIS.
+    Dis(Dis),
 }
 
 impl FlowSolver {
@@ -201,6 +245,7 @@ impl FlowSolver {
         Ok(match params.method {
             FlowMethod::TvL1 => FlowSolver::TvL1(TvL1::new(params.tvl1.clone())?),
             FlowMethod::HornSchunck => FlowSolver::HornSchunck(HornSchunck::new(params.horn_schunck.clone())?),
+            FlowMethod::Dis => FlowSolver::Dis(Dis::new(params.dis.clone())?),
         })
     }
 
@@ -211,6 +256,10 @@ impl FlowSolver {
 
     /// The flow `i0 → i1` and what the solver did.
     pub fn compute_with_report(&self, i0: &Image, i1: &Image) -> Result<(Flow, FlowReport)> {
+        if let FlowSolver::Dis(s) = self {
+            // DIS checks the grey levels in the pass that finds their range.
+            return s.compute_with_report(i0, i1);
+        }
         check_frames(&[i0, i1])?;
         Ok(self.run(i0, i1, Exec::Parallel))
     }
@@ -219,6 +268,7 @@ impl FlowSolver {
         match self {
             FlowSolver::TvL1(s) => s.run(i0, i1, exec),
             FlowSolver::HornSchunck(s) => s.run(i0, i1, exec),
+            FlowSolver::Dis(s) => s.run(i0, i1, exec),
         }
     }
 }
@@ -264,6 +314,30 @@ pub fn check_frame_size(w: usize, h: usize) -> Result<()> {
 /// Checks that there are at least two frames, of one size, at least `MIN_SIDE` on each side,
 /// with finite grey levels.
 fn check_frames(frames: &[&Image]) -> Result<()> {
+    check_shapes(frames)?;
+    let w = frames[0].dim().1;
+    for (k, f) in frames.iter().enumerate() {
+        // A branch-free scan first (it vectorises); the position only when something is wrong.
+        let finite = match f.as_slice() {
+            Some(s) => s.chunks(256).all(|c| c.iter().fold(true, |ok, x| ok & x.is_finite())),
+            None => f.iter().all(|x| x.is_finite()),
+        };
+        if finite {
+            continue;
+        }
+        if let Some(i) = f.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite {
+                frame: k,
+                col: i % w,
+                row: i / w,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// [`check_frames`] but the grey levels: at least two frames, of one size, large enough.
+pub(crate) fn check_shapes(frames: &[&Image]) -> Result<()> {
     if frames.len() < 2 {
         return Err(Error::TooFewFrames { found: frames.len() });
     }
@@ -280,17 +354,7 @@ fn check_frames(frames: &[&Image]) -> Result<()> {
             });
         }
     }
-    check_frame_size(w, h)?;
-    for (k, f) in frames.iter().enumerate() {
-        if let Some(i) = f.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite {
-                frame: k,
-                col: i % w,
-                row: i / w,
-            });
-        }
-    }
-    Ok(())
+    check_frame_size(w, h)
 }
 
 /// Checks that `value` is finite and inside the range `ok` accepts.
@@ -344,7 +408,7 @@ mod tests {
         let frames: Vec<Image> = (0..4)
             .map(|k| translated(40, 32, (0.7 * k as f32, -0.3 * k as f32)).1)
             .collect();
-        for method in [FlowMethod::TvL1, FlowMethod::HornSchunck] {
+        for method in [FlowMethod::TvL1, FlowMethod::HornSchunck, FlowMethod::Dis] {
             let params = FlowParams {
                 method,
                 ..FlowParams::default()

@@ -52,7 +52,7 @@ pub fn scale_count(w: usize, h: usize, requested: usize, zoom: f32) -> usize {
 
 /// Both frames stretched together to `[0, 255]`, as IPOL's `image_normalization`; frames of
 /// one constant grey level are left as they are.
-fn normalise_pair(i0: &Image, i1: &Image) -> (Vec<f32>, Vec<f32>) {
+pub(crate) fn normalise_pair(i0: &Image, i1: &Image) -> (Vec<f32>, Vec<f32>) {
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for &x in i0.iter().chain(i1.iter()) {
         lo = lo.min(x);

@@ -25,7 +25,7 @@ const MAX_SIDE: u32 = 1 << 16;
 /// read, so a corrupt header cannot cause a huge allocation.
 pub fn read_flo(path: &Path) -> Result<Flow> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse(path, &bytes)
+    parse_flo(path, &bytes)
 }
 
 /// Reads only a `.flo` file's header: `(width, height)`, after the same checks as
@@ -68,7 +68,9 @@ fn header(path: &Path, head: &[u8], len: u64) -> Result<(usize, usize)> {
     Ok((w as usize, h as usize))
 }
 
-fn parse(path: &Path, bytes: &[u8]) -> Result<Flow> {
+/// Parses the bytes of a `.flo` file (`path` is used in errors only), with the same checks as
+/// [`read_flo`]: any byte string gives a flow field or an [`Error::Flo`].
+pub fn parse_flo(path: &Path, bytes: &[u8]) -> Result<Flow> {
     if bytes.len() < 12 {
         return Err(bad(
             path,

@@ -49,28 +49,54 @@ pub fn read_image(path: &Path) -> Result<ImageFile> {
     Ok(to_grey(decode(path)?))
 }
 
+/// Reads an image held in memory as [`read_image`] reads a file (`path` names it in errors):
+/// any byte string gives an image or an error, within `image`'s default memory limits.
+pub fn read_image_bytes(path: &Path, bytes: &[u8]) -> Result<ImageFile> {
+    Ok(to_grey(decode_reader(path, ImageReader::new(Cursor::new(bytes)))?))
+}
+
 /// Decodes an image file of any format `image` knows, guessed from its content.
 fn decode(path: &Path) -> Result<DynamicImage> {
-    let reader = ImageReader::open(path)
-        .map_err(|e| Error::io(path, e))?
-        .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?;
-    reader.decode().map_err(|e| Error::Decode {
+    decode_reader(path, ImageReader::open(path).map_err(|e| Error::io(path, e))?)
+}
+
+fn decode_reader<R: std::io::BufRead + std::io::Seek>(path: &Path, reader: ImageReader<R>) -> Result<DynamicImage> {
+    let reader = reader.with_guessed_format().map_err(|e| Error::io(path, e))?;
+    reader.decode().map_err(|e| decode_error(path, &e))
+}
+
+/// A decoder's error, on one line (some decoders end their messages with a newline, or
+/// spread them over several: found by fuzzing, `crash-4bf68931…` in the image corpus).
+fn decode_error(path: &Path, e: &image::ImageError) -> Error {
+    let text = e.to_string();
+    let lines: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    Error::Decode {
         path: path.to_path_buf(),
-        reason: e.to_string(),
-    })
+        reason: lines.join(" "),
+    }
+}
+
+/// The size in the header of an image held in memory (see [`read_dimensions`]).
+pub(crate) fn dimensions_of_bytes(path: &Path, bytes: &[u8]) -> Result<(usize, usize)> {
+    dimensions_reader(path, ImageReader::new(Cursor::new(bytes)))
+}
+
+/// Labels of an image held in memory (see [`read_labels`]).
+pub(crate) fn labels_of_bytes(path: &Path, bytes: &[u8]) -> Result<Array2<u32>> {
+    Ok(to_labels(decode_reader(path, ImageReader::new(Cursor::new(bytes)))?))
 }
 
 /// Reads only the header of an image: `(width, height)`.
 pub(crate) fn read_dimensions(path: &Path) -> Result<(usize, usize)> {
-    let reader = ImageReader::open(path)
-        .map_err(|e| Error::io(path, e))?
-        .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?;
-    let (w, h) = reader.into_dimensions().map_err(|e| Error::Decode {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
+    dimensions_reader(path, ImageReader::open(path).map_err(|e| Error::io(path, e))?)
+}
+
+fn dimensions_reader<R: std::io::BufRead + std::io::Seek>(
+    path: &Path,
+    reader: ImageReader<R>,
+) -> Result<(usize, usize)> {
+    let reader = reader.with_guessed_format().map_err(|e| Error::io(path, e))?;
+    let (w, h) = reader.into_dimensions().map_err(|e| decode_error(path, &e))?;
     Ok((w as usize, h as usize))
 }
 
@@ -167,7 +193,10 @@ where
 /// `r·2¹⁶ + g·2⁸ + b`, so that each colour of a palette mask is its own label; alpha is
 /// ignored.
 pub fn read_labels(path: &Path) -> Result<Array2<u32>> {
-    let img = decode(path)?;
+    Ok(to_labels(decode(path)?))
+}
+
+fn to_labels(img: DynamicImage) -> Array2<u32> {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let values: Vec<u32> = match img {
         DynamicImage::ImageLuma8(b) => b.into_raw().into_iter().map(u32::from).collect(),
@@ -180,7 +209,7 @@ pub fn read_labels(path: &Path) -> Result<Array2<u32>> {
             .map(|p| (u32::from(p.0[0]) << 16) | (u32::from(p.0[1]) << 8) | u32::from(p.0[2]))
             .collect(),
     };
-    Ok(Array2::from_shape_vec((h, w), values).expect("h × w pixels"))
+    Array2::from_shape_vec((h, w), values).expect("h × w pixels")
 }
 
 /// Writes a label image as a grey PNG, atomically: 8 bits when every label is below 256,

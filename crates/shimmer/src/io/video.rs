@@ -87,8 +87,18 @@ pub(crate) fn probe(path: &Path) -> Result<VideoProbe> {
     if !out.status.success() {
         return Err(video_err(path, first_line(&out.stderr)));
     }
+    parse_probe(path, &out.stdout)
+}
+
+/// Largest frame side accepted from ffprobe, as for `.flo` headers: a guard against absurd
+/// values, so that a frame's byte count cannot overflow and its buffer stays allocatable.
+const MAX_SIDE: usize = 1 << 16;
+
+/// Reads ffprobe's JSON answer (see [`probe`]); `path` names the video in errors. Any byte
+/// string gives a probe or an [`Error::Video`].
+pub(crate) fn parse_probe(path: &Path, answer: &[u8]) -> Result<VideoProbe> {
     let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).map_err(|e| video_err(path, format!("unreadable ffprobe answer: {e}")))?;
+        serde_json::from_slice(answer).map_err(|e| video_err(path, format!("unreadable ffprobe answer: {e}")))?;
     let stream = v["streams"].get(0).ok_or_else(|| video_err(path, "no video stream"))?;
     let int = |k: &str| -> Option<usize> {
         stream[k]
@@ -100,6 +110,12 @@ pub(crate) fn probe(path: &Path) -> Result<VideoProbe> {
         .zip(int("height"))
         .filter(|&(w, h)| w > 0 && h > 0)
         .ok_or_else(|| video_err(path, "video stream without a frame size"))?;
+    if width > MAX_SIDE || height > MAX_SIDE {
+        return Err(video_err(
+            path,
+            format!("absurd frame size {width}×{height} (sides up to {MAX_SIDE} are read)"),
+        ));
+    }
     let frames = int("nb_read_packets")
         .filter(|&n| n > 0)
         .ok_or_else(|| video_err(path, "video stream holds no frame"))?;
@@ -110,6 +126,8 @@ pub(crate) fn probe(path: &Path) -> Result<VideoProbe> {
             let (a, b): (f64, f64) = (a.parse().ok()?, b.parse().ok()?);
             (b != 0.0).then(|| a / b)
         })
+        // "nan/1", "1e999/1", "-30/1": unknown, as a missing rate is.
+        .filter(|r| r.is_finite() && *r >= 0.0)
         .unwrap_or(0.0);
     let bits = int("bits_per_raw_sample").unwrap_or(8);
     let pix_fmt = stream["pix_fmt"].as_str().unwrap_or("");

@@ -34,7 +34,7 @@ pub fn track_masks(out: &PipelineOutput, params: &DetectParams) -> Result<Vec<Ar
             if states[k].is_empty() {
                 return Ok(labels);
             }
-            let magnitude = on.plane(k).mapv(|z| z.norm());
+            let magnitude = detector.field_magnitude(on, k);
             let (regions, boxes) = detector.region_labels(magnitude.view(), &out.threshold_stats[k])?;
             for &(id, bbox) in &states[k] {
                 if let Some(r) = boxes.iter().position(|b| *b == bbox) {

@@ -50,6 +50,12 @@ pub enum CameraMode {
     /// A smooth random walk of all six rates (AR(1), ρ = 0.95): rotations of RMS `0.5 speed`,
     /// sideways translations of RMS `0.5 speed`, forward translation of RMS `0.1 speed`.
     Walk,
+    /// Pan and tilt that follow object 1 (an operator keeping it in the middle of the frame):
+    /// it starts at the frame centre and stays near it while the background streams past at
+    /// its speed. `speed` is the RMS of the operator's error, px/frame (AR(1), ρ = 0.85,
+    /// corrected by a fifth per frame): 0 keeps the object exactly still in the image
+    /// ([`super::follow`]). Needs at least one object.
+    Follow,
 }
 
 /// Camera motion parameters.
@@ -82,7 +88,7 @@ impl CameraParams {
 }
 
 /// AR(1) sequence of `n` values with stationary RMS `sd` and lag-1 correlation `rho`.
-fn ar1(rng: &mut impl rand::Rng, n: usize, sd: f64, rho: f64) -> Vec<f64> {
+pub(crate) fn ar1(rng: &mut impl rand::Rng, n: usize, sd: f64, rho: f64) -> Vec<f64> {
     let first: f64 = StandardNormal.sample(rng);
     let mut x = sd * first;
     let c = (1.0 - rho * rho).sqrt();
@@ -97,12 +103,21 @@ fn ar1(rng: &mut impl rand::Rng, n: usize, sd: f64, rho: f64) -> Vec<f64> {
 }
 
 /// The `frames − 1` motions between consecutive frames of an `rows × cols` sequence.
-pub fn trajectory(p: &CameraParams, rows: usize, cols: usize, frames: usize, seed: u64) -> Vec<RigidMotion> {
+///
+/// [`CameraMode::Follow`] depends on the object it follows, which this function does not
+/// know: it is an error here ([`super::SceneRenderer`] plans it with the objects).
+pub fn trajectory(
+    p: &CameraParams,
+    rows: usize,
+    cols: usize,
+    frames: usize,
+    seed: u64,
+) -> Result<Vec<RigidMotion>, Error> {
     let n = frames.saturating_sub(1);
     let s = p.speed_px / normalisation_px(rows, cols);
     let constant = |omega: [f64; 3], t: [f64; 3]| vec![RigidMotion { omega, t_over_z: t }; n];
     let mut rng = seeds::rng(seed, Stream::Camera, 0, 0);
-    match p.mode {
+    Ok(match p.mode {
         CameraMode::Static => constant([0.0; 3], [0.0; 3]),
         CameraMode::Pan => constant([0.0, s, 0.0], [0.0; 3]),
         CameraMode::Tilt => constant([s, 0.0, 0.0], [0.0; 3]),
@@ -132,7 +147,14 @@ pub fn trajectory(p: &CameraParams, rows: usize, cols: usize, frames: usize, see
                 })
                 .collect()
         }
-    }
+        CameraMode::Follow => {
+            return Err(Error::invalid(
+                "camera",
+                "follow",
+                "the follow camera is planned with the object it follows (SceneRenderer), not alone",
+            ))
+        }
+    })
 }
 
 /// Eq. 1's displacement in pixels at one depth, with its constants folded (the same
@@ -376,7 +398,7 @@ mod tests {
             mode: CameraMode::Pan,
             speed_px: 2.0,
         };
-        let t = trajectory(&p, 100, 200, 5, 1);
+        let t = trajectory(&p, 100, 200, 5, 1).unwrap();
         assert_eq!(t.len(), 4);
         // ωy = speed / N with N = 100: exact in f64 up to one rounding.
         assert!(t
@@ -386,8 +408,14 @@ mod tests {
             mode: CameraMode::Handheld,
             speed_px: 1.0,
         };
-        assert_eq!(trajectory(&h, 64, 64, 10, 9), trajectory(&h, 64, 64, 10, 9));
-        assert_ne!(trajectory(&h, 64, 64, 10, 9), trajectory(&h, 64, 64, 10, 10));
+        assert_eq!(
+            trajectory(&h, 64, 64, 10, 9).unwrap(),
+            trajectory(&h, 64, 64, 10, 9).unwrap()
+        );
+        assert_ne!(
+            trajectory(&h, 64, 64, 10, 9).unwrap(),
+            trajectory(&h, 64, 64, 10, 10).unwrap()
+        );
         // A pan moves the scene left: frame k sees points further right of frame 0.
         let e = world_extent(&t, 100, 200, 0);
         assert!(e[1] > 199.0 + 4.0 * 1.9 && e[0] > -1.0, "{e:?}");
@@ -396,7 +424,7 @@ mod tests {
         for name in ["tiny", "courtyard3", "field3"] {
             let p = crate::simulate::preset(name).unwrap();
             let frames = p.frames.min(60);
-            let motions = trajectory(&p.camera, p.height, p.width, frames, p.seed);
+            let motions = trajectory(&p.camera, p.height, p.width, frames, p.seed).unwrap();
             let e = world_extent(&motions, p.height, p.width, 10);
             let pad = extent_pad(&e);
             let mut fine = PullbackMap::identity(p.height, p.width, 10, 1.0);

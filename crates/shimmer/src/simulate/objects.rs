@@ -5,12 +5,17 @@
 //! travel, radians, `x` right and `y` down) and a scale `s_k`. From frame to frame it is carried
 //! by the camera (the translation, rotation and scale of eq. 1's flow around its centre, from
 //! the flow's Jacobian there) and drives `speed_px · s_k` along its heading, which turns
-//! smoothly (two slow sinusoids of at most `turn_rad` per frame). So the map from frame `k` to
-//! `k + 1` on the object is the similarity
-//! `y ↦ c_{k+1} + (s_{k+1}/s_k) R(θ_{k+1} − θ_k) (y − c_k)`, which is its true flow.
+//! smoothly (two slow sinusoids of at most `turn_rad` per frame); an approaching object also
+//! grows by the factor `g = growth^(1/(2(T−1)))` per frame, so that its area is `growth` times
+//! larger at the last of `T` frames than at the first (apart from the camera's own zoom). So
+//! the map from frame `k` to `k + 1` on the object is the similarity
+//! `y ↦ c_{k+1} + (s_{k+1}/s_k) R(θ_{k+1} − θ_k) (y − c_k)`, which is its true flow: the
+//! expansion included.
 //!
 //! Paths are placed so that their extent is centred in the frame (an object crossing the
-//! whole frame starts and ends near the edges).
+//! whole frame starts and ends near the edges), except on [`ObjectPaths::Crossing`] (objects
+//! 1 and 2 meet at the frame centre at the middle frame) and for the object a
+//! [`super::CameraMode::Follow`] camera follows (it starts at the frame centre).
 
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
@@ -18,6 +23,45 @@ use serde::{Deserialize, Serialize};
 use super::error::{check_range, Error};
 use super::seeds::{self, Stream};
 use crate::motion::RigidMotion;
+
+/// How the objects' paths are laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObjectPaths {
+    /// Every object starts with a random heading and turns smoothly; its path's extent is
+    /// centred in the frame, then moved by a random part of the room left. Default.
+    #[default]
+    Random,
+    /// Two objects cross (the tracker's identity test): object 1 drives right and object 2
+    /// left on straight lines (no turning), `offset_widths` sprite widths apart across their
+    /// headings, meeting at the frame centre at the middle frame `(T − 1)/2` (rounded down).
+    /// Object 2 is drawn over object 1 throughout (the occlusion order is the id order).
+    /// Needs at least 2 objects; objects 3 and on take random paths.
+    Crossing {
+        /// Distance between the two lines, in sprite widths, in `[0, 10]`: 0 puts them on one
+        /// line (object 2 hides object 1 at the crossing, and object 1 loses its box there);
+        /// below 1 their sprites overlap as they pass. Default 0.6 (object 1 stays more than
+        /// half visible, so both are boxed, with boxes that overlap).
+        offset_widths: f64,
+    },
+}
+
+impl ObjectPaths {
+    /// [`ObjectPaths::Crossing`] with its default offset.
+    pub const CROSSING: ObjectPaths = ObjectPaths::Crossing { offset_widths: 0.6 };
+
+    fn is_random(&self) -> bool {
+        *self == ObjectPaths::Random
+    }
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
+}
 
 /// Object parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -33,6 +77,16 @@ pub struct ObjectParams {
     pub speed_px: f64,
     /// Largest turn rate, rad/frame, in `[0, 0.5]`. Default 0.02.
     pub turn_rad: f64,
+    /// Area at the last frame over the area at the first, from the object's own approach
+    /// (> 1) or retreat (< 1) (module docs; a zooming camera scales it further), in
+    /// `[0.01, 100]`; the grown sprite's diagonal must fit in the frame. Default 1 (a
+    /// constant size); 10 takes an object from 1 % to 10 % of the frame. Not written to
+    /// `scene.json` when 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub growth: f64,
+    /// The layout of the paths. Default [`ObjectPaths::Random`] (not written to `scene.json`).
+    #[serde(default, skip_serializing_if = "ObjectPaths::is_random")]
+    pub paths: ObjectPaths,
 }
 
 impl Default for ObjectParams {
@@ -42,6 +96,8 @@ impl Default for ObjectParams {
             size_px: [20.0, 12.0],
             speed_px: 1.0,
             turn_rad: 0.02,
+            growth: 1.0,
+            paths: ObjectPaths::Random,
         }
     }
 }
@@ -70,7 +126,52 @@ impl ObjectParams {
         }
         check_range("object_speed", self.speed_px, 0.0, 50.0)?;
         check_range("object_turn", self.turn_rad, 0.0, 0.5)?;
+        check_range("object_growth", self.growth, 0.01, 100.0)?;
+        let lin = self.linear_growth();
+        if self.size_px[0].hypot(self.size_px[1]) * lin > rows.min(cols) as f64 {
+            return Err(Error::invalid(
+                "object_growth",
+                self.growth,
+                format!(
+                    "the {}×{} px object would grow to {:.0}×{:.0} px, whose diagonal does not fit in the {cols}×{rows} frame",
+                    self.size_px[0],
+                    self.size_px[1],
+                    self.size_px[0] * lin,
+                    self.size_px[1] * lin
+                ),
+            ));
+        }
+        if let ObjectPaths::Crossing { offset_widths } = self.paths {
+            if self.count < 2 {
+                return Err(Error::invalid(
+                    "paths",
+                    "crossing",
+                    format!("needs at least 2 objects, not {}", self.count),
+                ));
+            }
+            check_range("crossing_offset", offset_widths, 0.0, 10.0)?;
+        }
         Ok(())
+    }
+
+    /// The largest linear scale the object's own growth reaches: `sqrt(growth)`, at least 1
+    /// (exactly 1.0 without growth).
+    pub(crate) fn linear_growth(&self) -> f64 {
+        if self.growth > 1.0 {
+            self.growth.sqrt()
+        } else {
+            1.0
+        }
+    }
+
+    /// The scale factor per frame `g = growth^(1/(2(frames − 1)))` (module docs); exactly 1.0
+    /// without growth, so that the paths are those of a scene without the option, bit for bit.
+    pub(crate) fn growth_per_frame(&self, frames: usize) -> f64 {
+        if self.growth == 1.0 || frames < 2 {
+            1.0
+        } else {
+            self.growth.powf(0.5 / (frames - 1) as f64)
+        }
     }
 }
 
@@ -158,20 +259,25 @@ impl ObjectPath {
 
     /// The true displacement from frame `k` to `k + 1` of the sprite point at `(x, y)`.
     pub fn flow_at(&self, k: usize, x: f64, y: f64) -> (f64, f64) {
-        let (a, b) = (&self.states[k], &self.states[k + 1]);
-        let f = b.scale / a.scale;
-        let t = b.heading - a.heading;
-        let (c, s) = (t.cos(), t.sin());
-        let (dx, dy) = (x - a.centre[0], y - a.centre[1]);
-        let nx = b.centre[0] + f * (c * dx - s * dy);
-        let ny = b.centre[1] + f * (s * dx + c * dy);
-        (nx - x, ny - y)
+        similarity_flow(&self.states[k], &self.states[k + 1], x, y)
     }
+}
+
+/// The displacement of the point at `(x, y)` under the similarity that takes state `a` to
+/// state `b` (module docs).
+pub(crate) fn similarity_flow(a: &ObjectState, b: &ObjectState, x: f64, y: f64) -> (f64, f64) {
+    let f = b.scale / a.scale;
+    let t = b.heading - a.heading;
+    let (c, s) = (t.cos(), t.sin());
+    let (dx, dy) = (x - a.centre[0], y - a.centre[1]);
+    let nx = b.centre[0] + f * (c * dx - s * dy);
+    let ny = b.centre[1] + f * (s * dx + c * dy);
+    (nx - x, ny - y)
 }
 
 /// The camera-induced change of a small object at `(x, y)`: displacement, rotation (half the
 /// curl of the flow) and relative scale change (half the divergence), by central differences.
-fn camera_similarity(m: &RigidMotion, x: f64, y: f64, rows: usize, cols: usize) -> ((f64, f64), f64, f64) {
+pub(crate) fn camera_similarity(m: &RigidMotion, x: f64, y: f64, rows: usize, cols: usize) -> ((f64, f64), f64, f64) {
     let h = 0.5;
     let (u, v) = m.flow_at(x, y, rows, cols, 1.0);
     let (uxp, vxp) = m.flow_at(x + h, y, rows, cols, 1.0);
@@ -183,102 +289,247 @@ fn camera_similarity(m: &RigidMotion, x: f64, y: f64, rows: usize, cols: usize) 
     ((u, v), 0.5 * (vx - uy), 0.5 * (ux + vy))
 }
 
+/// One frame of an object's path: carried by the camera motion `m`, driving `speed` (times
+/// its scale) along its heading, turning by `turn` and growing by `grow` (module docs).
+pub(crate) fn step(
+    st: &ObjectState,
+    m: &RigidMotion,
+    speed: f64,
+    turn: f64,
+    grow: f64,
+    rows: usize,
+    cols: usize,
+) -> ObjectState {
+    let ((u, v), rot, div) = camera_similarity(m, st.centre[0], st.centre[1], rows, cols);
+    let (c, s) = (st.heading.cos(), st.heading.sin());
+    ObjectState {
+        centre: [
+            st.centre[0] + u + speed * st.scale * c,
+            st.centre[1] + v + speed * st.scale * s,
+        ],
+        heading: st.heading + rot + turn,
+        // `grow` is exactly 1.0 without growth: the product is then bit-identical.
+        scale: st.scale * (1.0 + div) * grow,
+    }
+}
+
 /// Steps an object's state through the motions from a start state.
 fn walk(
     start: ObjectState,
     motions: &[RigidMotion],
     speed: f64,
     turn: &dyn Fn(usize) -> f64,
+    grow: f64,
     rows: usize,
     cols: usize,
 ) -> Vec<ObjectState> {
     let mut states = vec![start];
     for (k, m) in motions.iter().enumerate() {
-        let st = states[k];
-        let ((u, v), rot, div) = camera_similarity(m, st.centre[0], st.centre[1], rows, cols);
-        let (c, s) = (st.heading.cos(), st.heading.sin());
-        states.push(ObjectState {
-            centre: [
-                st.centre[0] + u + speed * st.scale * c,
-                st.centre[1] + v + speed * st.scale * s,
-            ],
-            heading: st.heading + rot + turn(k),
-            scale: st.scale * (1.0 + div),
-        });
+        let next = step(&states[k], m, speed, turn(k), grow, rows, cols);
+        states.push(next);
     }
     states
 }
 
-/// Plans every object's path through a sequence with the given camera motions.
-pub(crate) fn plan(p: &ObjectParams, rows: usize, cols: usize, motions: &[RigidMotion], seed: u64) -> Vec<ObjectPath> {
+/// The random choices of one object (stream [`Stream::Objects`], item `i`): its initial
+/// heading, its turning, its look and where its path lies in the room left.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Look {
+    /// Initial heading, radians.
+    pub heading: f64,
+    periods: [f64; 2],
+    phases: [f64; 2],
+    body: f64,
+    detail: f32,
+    jitter: [f64; 2],
+}
+
+impl Look {
+    /// Draws object `i`'s choices (in the order the simulator has always drawn them, so that
+    /// every scene keeps its objects).
+    pub(crate) fn draw(i: usize, seed: u64) -> Self {
+        let mut rng = seeds::rng(seed, Stream::Objects, i as u64, 0);
+        let heading = rng.random_range(0.0..std::f64::consts::TAU);
+        let periods = [rng.random_range(40.0..120.0), rng.random_range(15.0..40.0)];
+        let phases = [
+            rng.random_range(0.0..std::f64::consts::TAU),
+            rng.random_range(0.0..std::f64::consts::TAU),
+        ];
+        let dark = rng.random_bool(0.5);
+        let body = if dark {
+            rng.random_range(35.0..55.0)
+        } else {
+            rng.random_range(200.0..220.0)
+        };
+        let detail = if dark { 90.0 } else { -80.0 };
+        let jitter = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
+        Look {
+            heading,
+            periods,
+            phases,
+            body,
+            detail,
+            jitter,
+        }
+    }
+
+    /// The turn from frame `k` to `k + 1`, at most `turn_rad`.
+    pub(crate) fn turn(&self, turn_rad: f64) -> impl Fn(usize) -> f64 {
+        let ([p1, p2], [f1, f2]) = (self.periods, self.phases);
+        move |k: usize| {
+            let t = k as f64;
+            turn_rad
+                * (0.6 * (std::f64::consts::TAU * t / p1 + f1).sin()
+                    + 0.4 * (std::f64::consts::TAU * t / p2 + f2).sin())
+        }
+    }
+}
+
+/// The frame centre `((W − 1)/2, (H − 1)/2)`.
+pub(crate) fn frame_centre(rows: usize, cols: usize) -> [f64; 2] {
+    [0.5 * (cols as f64 - 1.0), 0.5 * (rows as f64 - 1.0)]
+}
+
+/// Plans every object's path through a sequence with the given camera motions; with
+/// `followed`, object 1 starts at the frame centre (the camera was planned to keep it there).
+pub(crate) fn plan(
+    p: &ObjectParams,
+    rows: usize,
+    cols: usize,
+    motions: &[RigidMotion],
+    seed: u64,
+    followed: bool,
+) -> Vec<ObjectPath> {
+    let grow = p.growth_per_frame(motions.len() + 1);
     (0..p.count)
         .map(|i| {
-            let mut rng = seeds::rng(seed, Stream::Objects, i as u64, 0);
-            let heading = rng.random_range(0.0..std::f64::consts::TAU);
-            let (p1, p2) = (rng.random_range(40.0..120.0), rng.random_range(15.0..40.0));
-            let (f1, f2) = (
-                rng.random_range(0.0..std::f64::consts::TAU),
-                rng.random_range(0.0..std::f64::consts::TAU),
-            );
-            let tr = p.turn_rad;
-            let turn = move |k: usize| {
-                let t = k as f64;
-                tr * (0.6 * (std::f64::consts::TAU * t / p1 + f1).sin()
-                    + 0.4 * (std::f64::consts::TAU * t / p2 + f2).sin())
-            };
-            let dark = rng.random_bool(0.5);
-            let body = if dark {
-                rng.random_range(35.0..55.0)
-            } else {
-                rng.random_range(200.0..220.0)
-            };
-            let detail = if dark { 90.0 } else { -80.0 };
-            let jitter = [rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)];
-            // Centre the path's extent in the frame, then move it by a random part of the room
-            // left over (two passes: the camera's flow depends a little on position).
-            let mut start = [0.5 * (cols as f64 - 1.0), 0.5 * (rows as f64 - 1.0)];
-            let mut states = Vec::new();
-            for pass in 0..3 {
-                states = walk(
+            let look = Look::draw(i, seed);
+            let turn = look.turn(p.turn_rad);
+            let states = match p.paths {
+                _ if followed && i == 0 => walk(
                     ObjectState {
-                        centre: start,
-                        heading,
+                        centre: frame_centre(rows, cols),
+                        heading: look.heading,
                         scale: 1.0,
                     },
                     motions,
                     p.speed_px,
                     &turn,
+                    grow,
                     rows,
                     cols,
-                );
-                let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-                for s in &states {
-                    for a in 0..2 {
-                        lo[a] = lo[a].min(s.centre[a]);
-                        hi[a] = hi[a].max(s.centre[a]);
-                    }
+                ),
+                ObjectPaths::Crossing { offset_widths } if i < 2 => {
+                    crossing_path(p, i, offset_widths, rows, cols, motions, grow)
                 }
-                if pass == 2 {
-                    break;
-                }
-                let dims = [cols as f64 - 1.0, rows as f64 - 1.0];
-                let margin = 0.5 * p.size_px[0].hypot(p.size_px[1]);
-                for a in 0..2 {
-                    let room = (dims[a] - 2.0 * margin - (hi[a] - lo[a])).max(0.0);
-                    let shift = if pass == 1 { jitter[a] * room } else { 0.0 };
-                    start[a] += 0.5 * dims[a] - 0.5 * (lo[a] + hi[a]) + shift;
-                }
-            }
+                _ => centred_path(p, &look, &turn, rows, cols, motions, grow),
+            };
             ObjectPath {
                 id: i as u64 + 1,
                 length_px: p.size_px[0],
                 width_px: p.size_px[1],
-                body: body as f32,
-                detail,
+                body: look.body as f32,
+                detail: look.detail,
                 states,
             }
         })
         .collect()
+}
+
+/// A random path whose extent is centred in the frame, then moved by a random part of the
+/// room left over (two passes: the camera's flow depends a little on position).
+fn centred_path(
+    p: &ObjectParams,
+    look: &Look,
+    turn: &dyn Fn(usize) -> f64,
+    rows: usize,
+    cols: usize,
+    motions: &[RigidMotion],
+    grow: f64,
+) -> Vec<ObjectState> {
+    let mut start = frame_centre(rows, cols);
+    let mut states = Vec::new();
+    for pass in 0..3 {
+        states = walk(
+            ObjectState {
+                centre: start,
+                heading: look.heading,
+                scale: 1.0,
+            },
+            motions,
+            p.speed_px,
+            turn,
+            grow,
+            rows,
+            cols,
+        );
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for s in &states {
+            for a in 0..2 {
+                lo[a] = lo[a].min(s.centre[a]);
+                hi[a] = hi[a].max(s.centre[a]);
+            }
+        }
+        if pass == 2 {
+            break;
+        }
+        let dims = [cols as f64 - 1.0, rows as f64 - 1.0];
+        // The room a grown object needs (the factor is exactly 1.0 without growth).
+        let margin = 0.5 * p.size_px[0].hypot(p.size_px[1]) * p.linear_growth();
+        for a in 0..2 {
+            let room = (dims[a] - 2.0 * margin - (hi[a] - lo[a])).max(0.0);
+            let shift = if pass == 1 { look.jitter[a] * room } else { 0.0 };
+            start[a] += 0.5 * dims[a] - 0.5 * (lo[a] + hi[a]) + shift;
+        }
+    }
+    states
+}
+
+/// Object `i` (0 or 1) of [`ObjectPaths::Crossing`]: a straight path, rightwards for object 1
+/// and leftwards for object 2, through the frame centre offset by half the lines' distance
+/// across the heading (object 1 above, object 2 below) at the middle frame. The start is
+/// found by shooting: the camera's flow depends on position, so three corrections bring the
+/// middle frame's centre to its target (each leaves the error times the flow's largest
+/// derivative, ≲ 0.01 for the cameras simulated).
+fn crossing_path(
+    p: &ObjectParams,
+    i: usize,
+    offset_widths: f64,
+    rows: usize,
+    cols: usize,
+    motions: &[RigidMotion],
+    grow: f64,
+) -> Vec<ObjectState> {
+    let mid = motions.len() / 2;
+    let centre = frame_centre(rows, cols);
+    let side = if i == 0 { -0.5 } else { 0.5 };
+    let target = [centre[0], centre[1] + side * offset_widths * p.size_px[1]];
+    let heading = if i == 0 { 0.0 } else { std::f64::consts::PI };
+    let straight = |_: usize| 0.0;
+    let mut start = target;
+    let path = |start: [f64; 2]| {
+        walk(
+            ObjectState {
+                centre: start,
+                heading,
+                scale: 1.0,
+            },
+            motions,
+            p.speed_px,
+            &straight,
+            grow,
+            rows,
+            cols,
+        )
+    };
+    let mut states = path(start);
+    for _ in 0..3 {
+        for a in 0..2 {
+            start[a] += target[a] - states[mid].centre[a];
+        }
+        states = path(start);
+    }
+    states
 }
 
 #[cfg(test)]
@@ -295,7 +546,7 @@ mod tests {
             20
         ];
         let p = ObjectParams::default();
-        let paths = plan(&p, 128, 160, &motions, 4);
+        let paths = plan(&p, 128, 160, &motions, 4, false);
         assert_eq!(paths.len(), 1);
         let o = &paths[0];
         assert_eq!(o.states.len(), 21);

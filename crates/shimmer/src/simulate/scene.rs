@@ -1,18 +1,25 @@
-//! Whole synthetic sequences: a textured background (optionally behind a near fence), moving
-//! objects, camera motion by the paper's eq. 1, turbulence and sensor noise, with ground
-//! truth for every stage.
+//! Whole synthetic sequences: a textured background (optionally behind a near fence, poles or
+//! billboards), moving objects (optionally trailing dust), camera motion by the paper's eq. 1,
+//! turbulence and sensor noise, with ground truth for every stage.
 //!
 //! Frame `k` is rendered by compositing, at each frame point `y`: the background plane at
 //! `W_k(y)` (bicubic, from a canvas padded to cover every point any frame sees, so no black
-//! borders), then the objects in id order, then the near layer at its own map `W'_k(y)`.
+//! borders), then the dust plume's blobs, oldest first ([`super::plume`]), then the objects in
+//! id order, then the near layer at its own map `W'_k(y)`.
 //! The clean frame samples this at the pixel centres; the turbulent frame samples it at
 //! `y + t_k(y)` and is then blurred and made noisy ([`super::degrade`]).
 //!
 //! Ground truth:
 //! - camera flow `k`: eq. 1 for the motion `k → k+1` on the reference plane, exactly
 //!   [`RigidMotion::flow`];
+//! - layered camera flow `k` ([`layered_camera_flow`], [`SimulatedSequence::camera_flow_layered`]):
+//!   the camera-induced flow of the static scene at each pixel's depth: eq. 1 at the near
+//!   layer's depth where it dominates, on the reference plane elsewhere (under objects and dust
+//!   too): the camera flow with the near layer's parallax, which a depth-aware camera model
+//!   should reproduce; computed on demand from the labels and the motion;
 //! - true flow `k`: per pixel, the flow of the surface that dominates it in the clean frame `k`
-//!   (eq. 1 at the background's or the fence's depth, or the object's similarity);
+//!   (eq. 1 at the background's or the near layer's depth, the object's similarity, or a dust
+//!   blob's);
 //! - occlusion `k`: pixels whose flow is not backed by one surface visible in both frames:
 //!   mixed pixels (no layer covers 99 %), pixels whose flow leaves the frame, and pixels whose
 //!   target's 4 × 4 bicubic footprint in frame `k + 1` holds another or a mixed surface;
@@ -25,12 +32,16 @@ use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::camera::CameraMode;
 use super::camera::{self, CameraParams, PullbackMap};
 use super::degrade::Degrader;
+use super::error::check_range;
 use super::error::Error;
 use super::fence::NearLayerParams;
+use super::follow;
 use super::interp::{Boundary, Plane};
-use super::objects::{self, ObjectParams, ObjectPath};
+use super::objects::{self, ObjectParams, ObjectPath, ObjectPaths};
+use super::plume::{Plume, PlumeParams};
 use super::texture::{self, TextureParams};
 use super::turbulence::{Turbulence, TurbulenceParams};
 use crate::core::{BBox, Flow, Image, Progress, Track, TrackState};
@@ -42,6 +53,18 @@ pub const LABEL_FAR: u8 = 0;
 pub const LABEL_NEAR: u8 = 1;
 /// Label of object `id` is `LABEL_OBJECT0 + id − 1`.
 pub const LABEL_OBJECT0: u8 = 2;
+/// Label of pixels where a dust blob dominates ([`super::plume`]): not an object, although it
+/// lies above [`LABEL_OBJECT0`] (objects take labels up to `LABEL_OBJECT0 + 249`); use
+/// [`object_of_label`] to map labels to object ids.
+pub const LABEL_PLUME: u8 = 255;
+
+/// The object id (≥ 1) a label stands for, or `None` for the background, the near layer and
+/// the dust.
+pub fn object_of_label(label: u8) -> Option<u64> {
+    (LABEL_OBJECT0..LABEL_PLUME)
+        .contains(&label)
+        .then(|| u64::from(label - LABEL_OBJECT0) + 1)
+}
 
 /// Weight a layer must have in a pixel for the pixel to count as that layer alone.
 const PURE: f32 = 0.99;
@@ -72,6 +95,10 @@ pub struct SceneParams {
     pub camera: CameraParams,
     /// Turbulence, blur and noise; `None` renders frames equal to the clean ones.
     pub turbulence: Option<TurbulenceParams>,
+    /// A dust plume trailing every object, if any ([`super::plume`]). Default none (not
+    /// written to `scene.json`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plume: Option<PlumeParams>,
 }
 
 impl Default for SceneParams {
@@ -87,6 +114,7 @@ impl Default for SceneParams {
             objects: ObjectParams::default(),
             camera: CameraParams::default(),
             turbulence: Some(TurbulenceParams::default()),
+            plume: None,
         }
     }
 }
@@ -118,6 +146,40 @@ impl SceneParams {
         }
         self.objects.validate(self.height, self.width)?;
         self.camera.validate(self.height, self.width)?;
+        if self.camera.mode == CameraMode::Follow {
+            if self.objects.count == 0 {
+                return Err(Error::invalid(
+                    "camera",
+                    "follow",
+                    "the follow camera needs an object to follow (objects ≥ 1)",
+                ));
+            }
+            if matches!(self.objects.paths, ObjectPaths::Crossing { .. }) {
+                return Err(Error::invalid(
+                    "camera",
+                    "follow",
+                    "cannot follow object 1 of crossing paths (they are placed to meet at the frame centre)",
+                ));
+            }
+            // The pan and tilt per frame are about (speed + correction + jitter)/N rad: keep
+            // them under the camera's limit of 0.05 rad (N/20 px/frame).
+            let limit = crate::motion::normalisation_px(self.height, self.width) / 20.0;
+            let need = self.objects.speed_px * self.objects.linear_growth() + 4.0 * self.camera.speed_px;
+            check_range("object_speed", need, 0.0, limit).map_err(|_| {
+                Error::invalid(
+                    "object_speed",
+                    self.objects.speed_px,
+                    format!(
+                        "a followed object's speed times its growth ({}) plus 4 × the camera speed ({}) must be at most N/20 = {limit} px/frame",
+                        self.objects.linear_growth(),
+                        self.camera.speed_px
+                    ),
+                )
+            })?;
+        }
+        if let Some(p) = &self.plume {
+            p.validate()?;
+        }
         if let Some(t) = &self.turbulence {
             Turbulence::new(t)?;
         }
@@ -148,7 +210,7 @@ pub struct SimulatedFrame {
     /// The tilt applied: `S_k(y) = clean(y + tilt(y))` before blur and noise.
     pub tilt: Flow,
     /// Which surface dominates each pixel of the clean frame ([`LABEL_FAR`], [`LABEL_NEAR`],
-    /// [`LABEL_OBJECT0`] + id − 1).
+    /// [`LABEL_OBJECT0`] + id − 1, [`LABEL_PLUME`]).
     pub labels: Array2<u8>,
     /// The camera motion to the next frame (`None` for the last frame).
     pub camera: Option<RigidMotion>,
@@ -192,6 +254,42 @@ impl SimulatedSequence {
     pub fn camera_flow(&self, k: usize) -> Flow {
         self.camera[k].flow(self.params.height, self.params.width)
     }
+
+    /// Layered camera flow field `k` (module docs): the near layer's parallax included; the
+    /// camera flow itself in scenes without a near layer.
+    pub fn camera_flow_layered(&self, k: usize) -> Flow {
+        let depth = self.params.near_layer.map_or(1.0, |n| n.depth_ratio);
+        layered_camera_flow(&self.camera[k], &self.labels[k], depth)
+    }
+}
+
+/// The layered camera flow (module docs) of the motion `m` for frame labels `labels`: eq. 1
+/// at `near_depth_ratio` where [`LABEL_NEAR`] dominates, on the reference plane elsewhere.
+pub fn layered_camera_flow(m: &RigidMotion, labels: &Array2<u8>, near_depth_ratio: f64) -> Flow {
+    let (rows, cols) = labels.dim();
+    let labels = labels.as_standard_layout();
+    let labels = labels.as_slice().expect("standard layout");
+    let mut u = vec![0.0f32; rows * cols];
+    let mut v = vec![0.0f32; rows * cols];
+    u.par_chunks_mut(cols)
+        .zip(v.par_chunks_mut(cols))
+        .enumerate()
+        .for_each(|(r, (lu, lv))| {
+            for c in 0..cols {
+                let d = if labels[r * cols + c] == LABEL_NEAR {
+                    near_depth_ratio
+                } else {
+                    1.0
+                };
+                let (a, b) = m.flow_at(c as f64, r as f64, rows, cols, d);
+                lu[c] = a as f32;
+                lv[c] = b as f32;
+            }
+        });
+    Flow::new(
+        Array2::from_shape_vec((rows, cols), u).expect("rows × cols"),
+        Array2::from_shape_vec((rows, cols), v).expect("rows × cols"),
+    )
 }
 
 struct CleanRender {
@@ -213,6 +311,7 @@ pub struct SceneRenderer {
     boundary: Boundary,
     far: PullbackMap,
     near: Option<(NearLayerParams, PullbackMap)>,
+    plume: Option<Plume>,
     turbulence: Option<Turbulence>,
     degrader: Option<Degrader>,
     next: usize,
@@ -231,8 +330,16 @@ impl SceneRenderer {
             .transpose()?;
         let tilt_reach = turbulence.map_or(0.0, |t| 4.0 * t.tilt_sigma_px);
         let margin = degrader.as_ref().map_or(0, Degrader::margin) + tilt_reach.ceil() as usize + 2;
-        let motions = camera::trajectory(&params.camera, rows, cols, frames, seed);
-        let objects = objects::plan(&params.objects, rows, cols, &motions, seed);
+        let followed = params.camera.mode == CameraMode::Follow;
+        let motions = if followed {
+            follow::trajectory(&params.camera, &params.objects, rows, cols, frames, seed)?
+        } else {
+            camera::trajectory(&params.camera, rows, cols, frames, seed)?
+        };
+        let objects = objects::plan(&params.objects, rows, cols, &motions, seed, followed);
+        let plume = params
+            .plume
+            .map(|p| Plume::plan(&p, &objects, &motions, rows, cols, seed));
         let (canvas, offset, boundary) = match &params.background {
             Some(bg) => (
                 bg.as_standard_layout().into_owned(),
@@ -273,6 +380,7 @@ impl SceneRenderer {
             boundary,
             far: PullbackMap::identity(rows, cols, margin, 1.0),
             near,
+            plume,
             turbulence,
             degrader,
             next: 0,
@@ -317,6 +425,11 @@ impl SceneRenderer {
         let (wx, wy) = self.far.at(x, y);
         let mut g = plane.bicubic(wx + self.offset.0, wy + self.offset.1, self.boundary);
         let (mut label, mut weight) = (LABEL_FAR, 1.0f32);
+        if let Some(p) = &self.plume {
+            if p.composite(k, x, y, &mut g, &mut weight).is_some() {
+                label = LABEL_PLUME;
+            }
+        }
         for (i, o) in self.objects.iter().enumerate() {
             let (a, v) = o.sample(k, x, y);
             if a > 0.0 {
@@ -425,6 +538,11 @@ impl SceneRenderer {
                     let (a, b) = match labels[r * cols + c] {
                         LABEL_FAR => m.flow_at(x, y, rows, cols, 1.0),
                         LABEL_NEAR => m.flow_at(x, y, rows, cols, near_d),
+                        LABEL_PLUME => self
+                            .plume
+                            .as_ref()
+                            .and_then(|p| p.flow_at(k, x, y))
+                            .unwrap_or_else(|| m.flow_at(x, y, rows, cols, 1.0)),
                         l => self.objects[usize::from(l - LABEL_OBJECT0)].flow_at(k, x, y),
                     };
                     lu[c] = a as f32;

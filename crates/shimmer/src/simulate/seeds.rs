@@ -22,6 +22,10 @@ pub(crate) enum Stream {
     Camera = 5,
     /// Object paths and looks.
     Objects = 6,
+    /// The dust plumes' blobs (one stream per object and emission frame).
+    Plume = 7,
+    /// The jitter of a camera that follows an object.
+    Follow = 8,
 }
 
 /// SplitMix64's finaliser (Steele, Lea and Flood, "Fast splittable pseudorandom number

@@ -10,7 +10,7 @@
 //! matches. A track is kept when, over its whole life (decided on the finished track, so that
 //! a long false track cannot pass on a lucky prefix):
 //!
-//! 1. the two hypotheses lie [`FilterParams::travel`] pixels apart, `|A − B| = |Σ V̄_c·g|`
+//! 1. the two hypotheses lie at least [`FilterParams::travel`] pixels apart, `|A − B| = |Σ V̄_c·g|`
 //!    (so that the jitter of a thresholded blob cannot decide alone);
 //! 2. `D − B` projects on `A − B` at least [`FilterParams::progress`] of the way (it moved
 //!    the way its relative flow points; a fifth by default, because a temporally smoothed
@@ -63,7 +63,9 @@ pub struct FilterParams {
     /// How far apart, in pixels, the two hypotheses must predict the track's displacement
     /// (`|Σ V̄_c·g|`) before the check decides; a track that travels less is dropped. Finite,
     /// ≥ 0. Default 4 px (twice the tracker's default centroid noise, so that the jitter of a
-    /// thresholded blob cannot decide alone).
+    /// thresholded blob cannot decide alone). With the detector's temporal integration
+    /// (`detect.integrate = 15`) use 6 px: 4 px let 2 tracks of real turbulence through on the
+    /// still airport clip of the tune split, 0.41 boxes per frame (`eval/integrate.toml`).
     pub travel: f64,
     /// Least fraction of `|A − B|` that the displacement relative to the scene, `D − B`, must
     /// cover along `A − B`. Finite, in `[0, 1]`. Default 0.2.

@@ -1,0 +1,101 @@
+//! A camera that pans and tilts to follow object 1 ([`super::CameraMode::Follow`]).
+//!
+//! The followed object starts at the frame centre `c*`. Frame by frame, with the object at
+//! `c_k` driving its own displacement `d_k = speed · s_k · (cos θ_k, sin θ_k)` over the ground
+//! (the same step as every object, `objects::step`), the operator aims it at
+//! `p_{k+1} = c_k + γ (c* − c_k) + e_k`: a correction of the fraction `γ = 1/5` of the error
+//! per frame (a 5-frame time constant, 0.2 s at 25 frames/s, the lag of a person following a
+//! car through a long lens) plus a smooth error `e_k` (AR(1) of RMS `speed_px`, ρ = 0.85, the
+//! hand-held jitter's correlation). The camera motion is the pure rotation `(ωx, ωy)` whose
+//! eq.-1 flow at `c_k` is `p_{k+1} − c_k − d_k`: with `T = 0`, `ωz = 0` and normalised
+//! coordinates `(x, y) = (c_k − centre)/N`, eq. 1 reads
+//! `V/N = [[x y, −(1 + x²)], [1 + y², −x y]] · (ωx, ωy)`, a 2 × 2 system of determinant
+//! `1 + x² + y² > 0`, solved exactly. So the object's image position is `p_{k+1}` to rounding,
+//! its motion relative to the scene is still its own `d_k`, and the background streams past
+//! at about its speed; the camera flow written as truth is this motion's eq. 1, as for every
+//! mode. With `speed_px = 0` the object stays at `c*`.
+
+use super::camera::{ar1, CameraParams};
+use super::error::Error;
+use super::objects::{self, Look, ObjectParams, ObjectState};
+use super::seeds::{self, Stream};
+use crate::motion::{normalisation_px, RigidMotion};
+
+/// `γ`: the fraction of the aiming error corrected per frame (module docs).
+const GAIN: f64 = 0.2;
+/// Lag-1 correlation of the operator's error (as the hand-held camera's jitter).
+const RHO: f64 = 0.85;
+/// The largest rotation per frame, rad: where eq. 1's small-motion flow stays invertible (as
+/// [`CameraParams`]' speed limit, `N/20` px/frame).
+const MAX_ROTATION: f64 = 0.05;
+
+/// The `frames − 1` motions of a camera following object 1 of `objects` (module docs).
+pub(crate) fn trajectory(
+    camera: &CameraParams,
+    objects: &ObjectParams,
+    rows: usize,
+    cols: usize,
+    frames: usize,
+    seed: u64,
+) -> Result<Vec<RigidMotion>, Error> {
+    if objects.count == 0 {
+        return Err(Error::invalid(
+            "camera",
+            "follow",
+            "the follow camera needs an object to follow (objects ≥ 1)",
+        ));
+    }
+    let n = frames.saturating_sub(1);
+    let norm = normalisation_px(rows, cols);
+    let look = Look::draw(0, seed);
+    let turn = look.turn(objects.turn_rad);
+    let grow = objects.growth_per_frame(frames);
+    let mut rng = seeds::rng(seed, Stream::Follow, 0, 0);
+    let ex = ar1(&mut rng, n, camera.speed_px, RHO);
+    let ey = ar1(&mut rng, n, camera.speed_px, RHO);
+    let target = objects::frame_centre(rows, cols);
+    let (cx, cy) = ((cols as f64 - 1.0) / 2.0, (rows as f64 - 1.0) / 2.0);
+    let mut st = ObjectState {
+        centre: target,
+        heading: look.heading,
+        scale: 1.0,
+    };
+    let mut motions = Vec::with_capacity(n);
+    for k in 0..n {
+        let (c, s) = (st.heading.cos(), st.heading.sin());
+        let d = [objects.speed_px * st.scale * c, objects.speed_px * st.scale * s];
+        let aim = [
+            st.centre[0] + GAIN * (target[0] - st.centre[0]) + ex[k],
+            st.centre[1] + GAIN * (target[1] - st.centre[1]) + ey[k],
+        ];
+        let want = [
+            (aim[0] - st.centre[0] - d[0]) / norm,
+            (aim[1] - st.centre[1] - d[1]) / norm,
+        ];
+        // eq. (1) with T = 0, ωz = 0: want = A (ωx, ωy), A = [[xy, −(1+x²)], [1+y², −xy]].
+        let (x, y) = ((st.centre[0] - cx) / norm, (st.centre[1] - cy) / norm);
+        let (a, b, c2, d2) = (x * y, -(1.0 + x * x), 1.0 + y * y, -x * y);
+        let det = a * d2 - b * c2;
+        let wx = (d2 * want[0] - b * want[1]) / det;
+        let wy = (-c2 * want[0] + a * want[1]) / det;
+        let rotation = wx.hypot(wy);
+        if rotation.is_nan() || rotation > MAX_ROTATION {
+            return Err(Error::invalid(
+                "object_speed",
+                objects.speed_px,
+                format!(
+                    "the follow camera would turn {:.3} rad in frame {k} (at most {MAX_ROTATION}): the followed object is too fast for it (keep its speed, times its growth, and 4 × the camera speed under N/20 = {:.1} px/frame)",
+                    rotation,
+                    norm / 20.0
+                ),
+            ));
+        }
+        let m = RigidMotion {
+            omega: [wx, wy, 0.0],
+            t_over_z: [0.0; 3],
+        };
+        st = objects::step(&st, &m, objects.speed_px, turn(k), grow, rows, cols);
+        motions.push(m);
+    }
+    Ok(motions)
+}

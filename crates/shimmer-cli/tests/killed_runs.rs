@@ -2,7 +2,8 @@
 //! moments of a run (early, mid-run, and while it writes its results, figures and report),
 //! must leave only whole files: every output is written to a
 //! temporary file and renamed, so a file is either absent or complete (a stray hidden
-//! `.*.tmp-shimmer` file may stay, as `io::atomic` documents).
+//! `.*.tmp-shimmer*` file may stay, as `io::atomic` documents; the video's is
+//! `.PID.tmp-shimmer.mp4`).
 //!
 //! What tells a finished run from an unfinished one today: `run.json` is written once the
 //! results are (and again after the report), and `report.html` last. So in a fresh folder,
@@ -40,6 +41,19 @@ fn whole(p: &Path) -> Result<(), String> {
                 .then_some(())
                 .ok_or_else(|| format!("does not end in {end}"))
         }
+        // The annotated video (written only where ffmpeg is installed): whole when ffprobe
+        // reads its duration.
+        "mp4" => {
+            let out = Command::new("ffprobe")
+                .args(["-v", "error", "-show_entries", "format=duration", "-of", "csv=p=0"])
+                .arg(p)
+                .output()
+                .map_err(|e| format!("ffprobe: {e}"))?;
+            out.status
+                .success()
+                .then_some(())
+                .ok_or_else(|| String::from_utf8_lossy(&out.stderr).trim().to_string())
+        }
         other => Err(format!("unexpected kind of output .{other}")),
     }
 }
@@ -53,7 +67,7 @@ fn check_folder(dir: &Path) -> Vec<String> {
             let name = p.file_name().unwrap().to_string_lossy().into_owned();
             if p.is_dir() {
                 todo.push(p);
-            } else if !(name.starts_with('.') && name.ends_with(".tmp-shimmer")) {
+            } else if !(name.starts_with('.') && name.contains(".tmp-shimmer")) {
                 whole(&p).unwrap_or_else(|e| panic!("torn file {}: {e}", p.display()));
             }
         }

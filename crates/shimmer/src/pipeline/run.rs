@@ -112,7 +112,8 @@ impl Pipeline {
         let dim = frames.first().map_or((0, 0), Image::dim);
         self.check(frames.len(), dim)?;
         let flows = self.flow(frames, progress)?;
-        self.run_on_flow(flows.0, flows.1, progress)
+        // Checked above for this shape: the transform is not planned a second time.
+        self.run_checked(flows.0, flows.1, progress)
     }
 
     /// Stage 1 only: the flow fields between consecutive frames, and its wall time.
@@ -138,6 +139,16 @@ impl Pipeline {
         progress: &dyn Progress,
     ) -> Result<PipelineOutput, Error> {
         self.check_fields(flow.dim())?;
+        self.run_checked(flow, flow_seconds, progress)
+    }
+
+    /// [`Pipeline::run_on_flow`] on a volume whose shape [`Pipeline::check_fields`] accepted.
+    fn run_checked(
+        &self,
+        flow: FlowVolume,
+        flow_seconds: f64,
+        progress: &dyn Progress,
+    ) -> Result<PipelineOutput, Error> {
         let cfg = &self.config;
         let mut timings = vec![("flow".to_string(), flow_seconds)];
         let mut timed = |name: &str, t: Instant| timings.push((name.to_string(), t.elapsed().as_secs_f64()));

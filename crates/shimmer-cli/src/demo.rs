@@ -66,7 +66,11 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let (_, eval) = crate::detect::detect_frames(
         ctx,
         &det_dir,
-        &sim.frames,
+        crate::detect::Frames {
+            frames: Box::new(sim.frames.iter().cloned().map(Ok)),
+            total: Some(sim.frames.len()),
+            fps: None,
+        },
         &pipeline,
         Some(&truth),
         &mut record,
@@ -75,6 +79,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             report: true,
             masks: false,
             title: "demo: courtyard1 (simulated)",
+            jsonl: None,
         },
     )?;
 

@@ -1,6 +1,7 @@
 //! `shimmer detect`: the whole pipeline on a clip: tracks, detections, figures and a report.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context as _;
 use serde::Serialize;
@@ -8,9 +9,10 @@ use shimmer::core::{FlowVolume, Image, Track};
 use shimmer::io::mot::{detection_rows, read_mot, track_rows, write_mot, MotFile, MotRow};
 use shimmer::io::run_record::{InputFingerprint, RunRecord, StageTime};
 use shimmer::io::{flo::write_flo, write_bytes_atomic, Sequence};
-use shimmer::pipeline::{Pipeline, PipelineConfig, PipelineOutput};
+use shimmer::pipeline::{Collect, FieldStages, Gathered, Pipeline, PipelineConfig, PipelineOutput, StreamUpdate};
 
 use crate::common::{bad_input, CameraArg, Context, InputArgs, OutArgs, TransformArg};
+use crate::live::LiveOutputs;
 use crate::report;
 
 pub const EXAMPLES: &str = "\
@@ -57,9 +59,21 @@ pub struct Args {
     #[arg(long)]
     pub no_report: bool,
     /// Also write masks/000001.png …: one label image per frame (0 background, otherwise the
-    /// id of the reported track whose grown region covers the pixel).
+    /// id of the reported track whose grown region covers the pixel). Needs the clip in one
+    /// window (`--window`).
     #[arg(long)]
     pub masks: bool,
+    /// Fields per temporal window of the decomposition (overrides `stream.window`; 0: the
+    /// whole clip in one window, memory then grows with the clip).
+    #[arg(long, value_name = "N")]
+    pub window: Option<usize>,
+    /// Fields shared by consecutive windows (overrides `stream.overlap`).
+    #[arg(long, value_name = "N")]
+    pub overlap: Option<usize>,
+    /// Also write one JSON line per frame as it becomes final (frame, time, detections,
+    /// tracks with id, box, velocity, score) to FILE, or to standard output with `-`.
+    #[arg(long, value_name = "FILE|-")]
+    pub jsonl: Option<PathBuf>,
 }
 
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
@@ -82,6 +96,12 @@ fn config_of(args: &Args) -> anyhow::Result<PipelineConfig> {
     }
     if let Some(t) = args.transform {
         cfg.decompose.transform = t.into();
+    }
+    if let Some(w) = args.window {
+        cfg.stream.window = w;
+    }
+    if let Some(o) = args.overlap {
+        cfg.stream.overlap = o;
     }
     Ok(cfg)
 }
@@ -218,39 +238,148 @@ pub struct Outputs<'a> {
     pub masks: bool,
     /// The report's title.
     pub title: &'a str,
+    /// The JSON-lines feed (`-`: standard output).
+    pub jsonl: Option<&'a Path>,
 }
 
-/// Everything `detect` does after reading the frames, shared with `demo`: runs the pipeline,
-/// writes results, figures and the report, and returns the output and scores.
+/// The frames a detection run reads, as they come.
+pub struct Frames<'a> {
+    /// The frames, read lazily.
+    pub frames: Box<dyn Iterator<Item = anyhow::Result<Image>> + 'a>,
+    /// How many there are, when known (a file; not a pipe).
+    pub total: Option<usize>,
+    /// Frames per second (a video), for the feed's times.
+    pub fps: Option<f64>,
+}
+
+/// What a detection run found.
+pub struct Summary {
+    /// Tracks reported.
+    pub tracks: usize,
+    /// Detections.
+    pub detections: usize,
+    /// Frames read.
+    pub frames: usize,
+    /// Whether Ctrl+C stopped it before the input's end.
+    pub interrupted: bool,
+}
+
+/// Set by Ctrl+C (SIGINT or SIGTERM) during a detection run.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Everything `detect` does after opening its input, shared with `demo`: streams the frames
+/// through the pipeline, writes the growing outputs as results become final (and `run.json`
+/// with the frames done), then the final files, the figures and the report; returns what it
+/// found and the scores.
+///
+/// The report and `--masks` need stage volumes: a clip that fits one window keeps them all,
+/// as the whole-clip pipeline did; a longer one keeps those of its first window only (the
+/// report then shows that window; `--masks` is refused before any work).
 pub fn detect_frames(
     ctx: &Context,
     dir: &Path,
-    frames: &[Image],
+    input: Frames<'_>,
     pipeline: &Pipeline,
     truth: Option<&MotFile>,
     record: &mut RunRecord,
     outputs: &Outputs,
-) -> anyhow::Result<(PipelineOutput, Option<shimmer::metrics::Evaluation>)> {
-    let Outputs {
-        save_stages,
-        report,
-        masks,
-        title,
-    } = *outputs;
+) -> anyhow::Result<(Summary, Option<shimmer::metrics::Evaluation>)> {
+    let cfg = pipeline.config();
+    let window = cfg.stream.window_for(input.total.map(|n| n.saturating_sub(1)));
+    let fits = match (window, input.total) {
+        (Some(w), Some(n)) => w + 1 >= n,
+        _ => false,
+    };
+    // Stage fields kept for the figures and masks: all of a clip in one window, else the
+    // first window's.
+    let sample = if outputs.report || outputs.masks {
+        window.unwrap_or(usize::MAX)
+    } else {
+        0
+    };
+    let run_json = dir.join("run.json");
+    let mut live = LiveOutputs::create(dir, outputs.jsonl, input.fps)?;
+    let mut stream = pipeline.stream(
+        0,
+        Collect {
+            stages: sample > 0 || outputs.save_stages,
+        },
+    )?;
+    let mut gathered = Gathered::default();
+    let mut sample_frames: Vec<Image> = Vec::new();
+    let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst));
+    STOP.store(false, Ordering::SeqCst);
     let bar = ctx.progress();
-    let out = pipeline.run(frames, &bar)?;
+    bar.0.set_style(
+        indicatif::ProgressStyle::with_template(if input.total.is_some() {
+            "{msg:>8} [{bar:30}] {pos}/{len} frames, {per_sec}, eta {eta}"
+        } else {
+            "{msg:>8} {pos} frames, {per_sec}, {elapsed_precise}"
+        })
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.0.set_length(input.total.unwrap_or(0) as u64);
+    bar.0.set_message("detect");
+    let mut read_seconds = 0.0;
+    let mut frames_in = 0usize;
+    let mut interrupted = false;
+    let mut handle =
+        |u: StreamUpdate, gathered: &mut Gathered, record: &mut RunRecord, done: usize| -> anyhow::Result<()> {
+            live.write(&u)?;
+            if outputs.save_stages {
+                write_stages(dir, &u.stages)?;
+            }
+            let has_fields = !u.fields.is_empty();
+            let mut u = u;
+            u.stages.retain(|s| s.frame < sample);
+            gathered.add(u);
+            if has_fields {
+                record.results.insert("frames_done".into(), done.into());
+                record.results.insert("finished".into(), false.into());
+                record.write(&run_json)?;
+            }
+            Ok(())
+        };
+    let mut frames = input.frames;
+    loop {
+        if STOP.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+        let t = std::time::Instant::now();
+        let Some(frame) = frames.next() else { break };
+        let frame = frame?;
+        read_seconds += t.elapsed().as_secs_f64();
+        if frames_in <= sample && sample > 0 {
+            sample_frames.push(frame.clone());
+        }
+        frames_in += 1;
+        let u = stream.push_frame(frame)?;
+        handle(u, &mut gathered, record, frames_in)?;
+        bar.0.inc(1);
+    }
     bar.0.finish_and_clear();
-    for (stage, seconds) in &out.timings {
+    let (last, timings) = stream.finish()?;
+    handle(last, &mut gathered, record, frames_in)?;
+    record.stages.push(StageTime {
+        stage: "read".into(),
+        seconds: read_seconds,
+    });
+    for (stage, seconds) in &timings {
         record.stages.push(StageTime {
             stage: stage.clone(),
             seconds: *seconds,
         });
     }
-    let eval = record.time("write", || write_results(dir, &out, save_stages, truth))?;
-    if masks {
-        record.time("masks", || {
-            write_masks(&dir.join("masks"), &out, &pipeline.config().detect)
-        })?;
+    let out = gathered.output(timings);
+    let eval = record.time("write", || write_results(dir, &out, false, truth))?;
+    if outputs.masks {
+        if !fits {
+            // Refused before the run by `detect`; `demo` always fits.
+            return Err(bad_input("--masks needs the whole clip in one window (raise --window)"));
+        }
+        record.time("masks", || write_masks(&dir.join("masks"), &out, &cfg.detect))?;
     }
     record.results.insert("tracks".into(), out.tracks.len().into());
     record.results.insert("detections".into(), out.detections.len().into());
@@ -260,14 +389,51 @@ pub fn detect_frames(
     if let Some(e) = &eval {
         record.results.insert("metrics".into(), eval_json(e));
     }
-    if report {
+    record.results.insert("frames_done".into(), frames_in.into());
+    if outputs.report && !out.volumes.flow.is_empty() {
         let rows: Option<&[MotRow]> = truth.map(|t| t.rows.as_slice());
-        let figures = record.time("figures", || crate::figures::write_figures(dir, frames, &out, rows))?;
-        record.write(&dir.join("run.json"))?;
-        report::write_report(dir, title, &figures)?;
+        let figures = record.time("figures", || {
+            crate::figures::write_figures(dir, &sample_frames, &out, rows)
+        })?;
+        record.write(&run_json)?;
+        report::write_report(dir, outputs.title, &figures)?;
     }
-    record.write(&dir.join("run.json"))?;
-    Ok((out, eval))
+    record.results.insert("finished".into(), (!interrupted).into());
+    if interrupted {
+        record.results.insert("stopped_at_frame".into(), frames_in.into());
+    }
+    record.write(&run_json)?;
+    Ok((
+        Summary {
+            tracks: out.tracks.len(),
+            detections: out.detections.len(),
+            frames: frames_in,
+            interrupted,
+        },
+        eval,
+    ))
+}
+
+/// Writes the stage fields of one update under `dir/stages/STAGE/NNNNNN.flo`.
+fn write_stages(dir: &Path, stages: &[FieldStages]) -> anyhow::Result<()> {
+    for s in stages {
+        let mut parts: Vec<(&str, &ndarray::Array2<shimmer::core::Complex>)> = vec![
+            ("flow", &s.flow),
+            ("camera", &s.camera),
+            ("compensated", &s.compensated),
+        ];
+        if let Some((c, t)) = &s.parts {
+            parts.push(("cartoon", c));
+            parts.push(("texture", t));
+        }
+        for (name, plane) in parts {
+            let sub = dir.join("stages").join(name);
+            std::fs::create_dir_all(&sub).with_context(|| format!("{}: cannot create folder", sub.display()))?;
+            let field = FlowVolume::from_complex(plane.clone().insert_axis(ndarray::Axis(0))).field(0);
+            write_flo(&sub.join(format!("{:06}.flo", s.frame + 1)), &field)?;
+        }
+    }
+    Ok(())
 }
 
 pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
@@ -290,6 +456,15 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     pipeline
         .check(seq.len(), seq.dim())
         .map_err(|e| bad_input(format!("{}: {e}", input.display())))?;
+    if args.masks && cfg.stream.window_for(Some(seq.len() - 1)) != Some(seq.len() - 1) {
+        return Err(bad_input(format!(
+            "{}: --masks needs the whole clip in one window, but its {} fields exceed --window {} (raise it, or 0 for \
+             the whole clip)",
+            input.display(),
+            seq.len() - 1,
+            cfg.stream.window
+        )));
+    }
     let truth = args.truth.as_deref().map(|p| read_truth(p, seq.len())).transpose()?;
     let dir = out_args.prepare(&[&input])?;
 
@@ -299,14 +474,18 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         record.versions.insert("ffmpeg".into(), ffmpeg_version());
     }
     ctx.say(format!("reading {} frame(s) of {}", seq.len(), input.display()));
-    let frames = record.time("read", || seq.read_all())?;
     let title = input
         .file_name()
         .map_or("run".into(), |n| n.to_string_lossy().into_owned());
-    let (out, eval) = detect_frames(
+    let fps = seq.info().fps;
+    let (summary, eval) = detect_frames(
         ctx,
         &dir,
-        &frames,
+        Frames {
+            frames: Box::new(seq.frames().map(|f| f.map_err(anyhow::Error::from))),
+            total: Some(seq.len()),
+            fps,
+        },
         &pipeline,
         truth.as_ref(),
         &mut record,
@@ -315,13 +494,12 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             report: !args.no_report,
             masks: args.masks,
             title: &title,
+            jsonl: args.jsonl.as_deref(),
         },
     )?;
     println!(
         "{} track(s), {} detection(s) in {} frame(s)",
-        out.tracks.len(),
-        out.detections.len(),
-        frames.len()
+        summary.tracks, summary.detections, summary.frames
     );
     if let Some(e) = eval {
         let r = &e.paper.rates;
@@ -331,6 +509,14 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         );
     }
     println!("results in {}", dir.display());
+    if summary.interrupted {
+        eprintln!(
+            "stopped by Ctrl+C after {} frame(s): the files in {} are complete for those frames",
+            summary.frames,
+            dir.display()
+        );
+        std::process::exit(130);
+    }
     Ok(())
 }
 

@@ -16,6 +16,7 @@ mod figures;
 mod flow;
 mod flow_error;
 mod info;
+mod live;
 mod report;
 
 use std::process::ExitCode;

@@ -159,13 +159,17 @@ impl Detector {
             return None;
         }
         let (lo, hi) = (i.saturating_sub(half), (i + half).min(volume.len() - 1));
-        let mut sum = volume.plane(lo).to_owned();
-        for j in lo + 1..=hi {
-            sum += &volume.plane(j);
+        Some(mean_of((lo..=hi).map(|j| volume.plane(j))))
+    }
+
+    /// The magnitudes of one field detection runs on, from the fields its integration pools
+    /// (`planes`: the field alone, or the `integrate` fields centred on it that exist, in
+    /// order), as [`Detector::field_magnitude`] makes them.
+    pub(super) fn magnitude_of(&self, planes: &[ArrayView2<'_, Complex>], centre: usize) -> Array2<f32> {
+        if self.params.integrate / 2 == 0 || planes.len() < 2 {
+            return planes[centre].mapv(|z| z.norm());
         }
-        let n = (hi - lo + 1) as f32;
-        sum.mapv_inplace(|z| z / n);
-        Some(sum)
+        mean_of(planes.iter().cloned()).mapv(|z| z.norm())
     }
 
     /// Detections on a `T × H × W` volume of magnitudes (field `i` gives frame `i`).
@@ -249,6 +253,20 @@ impl Detector {
             thresholds: th,
         })
     }
+}
+
+/// The mean of `planes` (at least one), summed in order then divided: the windowed mean of
+/// [`DetectParams::integrate`].
+pub(super) fn mean_of<'a>(mut planes: impl Iterator<Item = ArrayView2<'a, Complex>>) -> Array2<Complex> {
+    let mut sum = planes.next().expect("at least one plane").to_owned();
+    let mut n = 1usize;
+    for p in planes {
+        sum += &p;
+        n += 1;
+    }
+    let n = n as f32;
+    sum.mapv_inplace(|z| z / n);
+    sum
 }
 
 /// Detections on a flow volume with the given parameters ([`Detector::detect_flows`]).

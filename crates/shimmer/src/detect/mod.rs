@@ -36,12 +36,14 @@
 //! depend on the number of threads.
 
 mod detector;
+mod online;
 pub mod regions;
 pub mod threshold;
 
 use serde::{Deserialize, Serialize};
 
 pub use detector::{detect_volume, detect_volume_with, Detector, MotionVolumes, VolumeDetections};
+pub use online::{FieldDetections, OnlineDetector, StreamField};
 pub use threshold::{Statistics, Threshold};
 
 /// The largest disk radius accepted for opening and closing, in pixels.

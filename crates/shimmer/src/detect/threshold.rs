@@ -85,19 +85,23 @@ pub struct Threshold {
 /// `max(0, i + 1 − window) ..= i`. `window ≥ 1` and `k ≥ 0` (validated by the caller).
 pub fn thresholds(stats: &[FieldStats], window: usize, k: f64) -> Vec<Threshold> {
     (0..stats.len())
-        .map(|i| {
-            let first = (i + 1).saturating_sub(window);
-            // Merged oldest first, a fixed order: the result does not depend on threads.
-            let pooled = stats[first..=i].iter().fold(FieldStats::default(), |a, &b| a.merge(b));
-            let (mean, std) = (pooled.mean, pooled.std());
-            // T_i = 𝔐_i + k·σ_i (paper §4.1)
-            Threshold {
-                mean,
-                std,
-                value: mean + k * std,
-            }
-        })
+        .map(|i| pooled_threshold(&stats[(i + 1).saturating_sub(window)..=i], k))
         .collect()
+}
+
+/// The paper's threshold of the last field of `stats` from the summaries of the fields it
+/// pools (all of `stats`, oldest first), as [`thresholds`] computes each one: the fields of a
+/// stream ([`crate::detect::OnlineDetector`]) get the same value as those of a whole volume.
+pub fn pooled_threshold(stats: &[FieldStats], k: f64) -> Threshold {
+    // Merged oldest first, a fixed order: the result does not depend on threads.
+    let pooled = stats.iter().fold(FieldStats::default(), |a, &b| a.merge(b));
+    let (mean, std) = (pooled.mean, pooled.std());
+    // T_i = 𝔐_i + k·σ_i (paper §4.1)
+    Threshold {
+        mean,
+        std,
+        value: mean + k * std,
+    }
 }
 
 /// How `𝔐_i` and `σ_i` are estimated from the pooled magnitudes.
@@ -141,35 +145,38 @@ pub fn robust_thresholds(
         .into_par_iter()
         .map(|i| {
             let first = (i + 1).saturating_sub(window);
-            let mut pooled: Vec<f32> = magnitudes[first..=i].iter().flat_map(|m| m.iter().copied()).collect();
-            if pooled.is_empty() {
-                return Threshold {
-                    mean: 0.0,
-                    std: 0.0,
-                    value: 0.0,
-                };
-            }
-            let med = median(&mut pooled);
-            for x in pooled.iter_mut() {
-                *x = (*x - med).abs();
-            }
-            let mad = f64::from(median(&mut pooled));
-            let std = if mad > 0.0 {
-                MAD_TO_SIGMA * mad
-            } else {
-                stats[first..=i]
-                    .iter()
-                    .fold(FieldStats::default(), |a, &b| a.merge(b))
-                    .std()
-            };
-            let mean = f64::from(med);
-            Threshold {
-                mean,
-                std,
-                value: mean + k * std,
-            }
+            robust_pooled_threshold(&magnitudes[first..=i], &stats[first..=i], k)
         })
         .collect()
+}
+
+/// The robust threshold of the last of `magnitudes` from the fields it pools (all of them,
+/// oldest first, with their summaries `stats`), as [`robust_thresholds`] computes each one.
+pub fn robust_pooled_threshold(magnitudes: &[ndarray::ArrayView2<'_, f32>], stats: &[FieldStats], k: f64) -> Threshold {
+    let mut pooled: Vec<f32> = magnitudes.iter().flat_map(|m| m.iter().copied()).collect();
+    if pooled.is_empty() {
+        return Threshold {
+            mean: 0.0,
+            std: 0.0,
+            value: 0.0,
+        };
+    }
+    let med = median(&mut pooled);
+    for x in pooled.iter_mut() {
+        *x = (*x - med).abs();
+    }
+    let mad = f64::from(median(&mut pooled));
+    let std = if mad > 0.0 {
+        MAD_TO_SIGMA * mad
+    } else {
+        stats.iter().fold(FieldStats::default(), |a, &b| a.merge(b)).std()
+    };
+    let mean = f64::from(med);
+    Threshold {
+        mean,
+        std,
+        value: mean + k * std,
+    }
 }
 
 #[cfg(test)]

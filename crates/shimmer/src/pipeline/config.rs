@@ -9,6 +9,8 @@ use crate::flow::FlowParams;
 use crate::motion::{CameraParams, OutlierParams};
 use crate::track::{FilterParams, TrackerParams};
 
+use super::stream::StreamParams;
+
 /// Which frame the decomposition uses; `none` skips it (detection then runs on `V_c`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -117,6 +119,8 @@ pub struct PipelineConfig {
     pub track: TrackerParams,
     /// The motion check after the tracker (ours, [`crate::track::filter`]).
     pub filter: FilterParams,
+    /// The temporal windows of the streaming pipeline ([`super::Stream`], issue 15).
+    pub stream: StreamParams,
 }
 
 #[cfg(test)]

@@ -14,8 +14,10 @@ mod config;
 mod masks;
 mod output;
 mod run;
+mod stream;
 
 pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
 pub use masks::track_masks;
 pub use output::{PipelineOutput, StageVolumes};
-pub use run::{Error, Pipeline, MIN_FRAMES};
+pub use run::{Error, Gathered, Pipeline, MIN_FRAMES};
+pub use stream::{Collect, FieldResult, FieldStages, Join, Stream, StreamParams, StreamUpdate};

@@ -1,7 +1,10 @@
 use std::time::Instant;
 
+use ndarray::{Array2, Axis};
+
+use super::stream::{Collect, FieldResult, FieldStages, StreamUpdate};
 use super::{PipelineConfig, PipelineOutput, StageVolumes};
-use crate::core::{FlowVolume, Image, Progress};
+use crate::core::{Complex, FlowVolume, Image, Progress, Track, TrackState};
 use crate::{decompose, detect, flow, motion, track};
 
 /// Errors of the pipeline: the stage that failed and its error.
@@ -31,6 +34,19 @@ pub enum Error {
     /// Tracking failed.
     #[error("tracking: {0}")]
     Track(#[from] track::Error),
+    /// The stream's window or overlap is out of range.
+    #[error("stream: {0}")]
+    BadStream(String),
+    /// A frame of a stream differs in size from the first.
+    #[error("frame {frame} is {}×{} (width × height) but the first frame is {}×{}", found.1, found.0, expected.1, expected.0)]
+    FrameSize {
+        /// The frame (0-based, of the whole video).
+        frame: usize,
+        /// Its `(height, width)`.
+        found: (usize, usize),
+        /// The first frame's.
+        expected: (usize, usize),
+    },
 }
 
 /// The least number of frames the pipeline runs on: two flow fields are needed for the
@@ -62,6 +78,7 @@ impl Pipeline {
         config.detect.validate()?;
         config.track.validate()?;
         config.filter.validate()?;
+        config.stream.validate()?;
         Ok(Pipeline { config })
     }
 
@@ -91,7 +108,9 @@ impl Pipeline {
         self.check_fields((frames - 1, h, w))
     }
 
-    /// [`Pipeline::check`] for a flow volume of `(T, H, W)`: stages 2 to 6.
+    /// [`Pipeline::check`] for a flow volume of `(T, H, W)`: stages 2 to 6, the
+    /// decomposition planned for the stream's window (`W` fields, or the whole clip when it
+    /// is shorter).
     fn check_fields(&self, shape: (usize, usize, usize)) -> Result<(), Error> {
         let (t, h, w) = shape;
         if t + 1 < MIN_FRAMES {
@@ -101,19 +120,30 @@ impl Pipeline {
             });
         }
         motion::Camera::new(h, w, &self.config.camera)?;
-        if let Some(kind) = self.config.decompose.kind_for(shape) {
-            decompose::plan(&kind, shape)?;
+        let window = (self.config.stream.window_for(Some(t)).unwrap_or(t), h, w);
+        if let Some(kind) = self.config.decompose.kind_for(window) {
+            decompose::plan(&kind, window)?;
         }
         Ok(())
     }
 
-    /// Runs every stage on `frames` (at least [`MIN_FRAMES`], all of one size).
+    /// Runs every stage on `frames` (at least [`MIN_FRAMES`], all of one size): the
+    /// [`Stream`](super::Stream) fed every frame, its results gathered with every stage's
+    /// volumes.
     pub fn run(&self, frames: &[Image], progress: &dyn Progress) -> Result<PipelineOutput, Error> {
         let dim = frames.first().map_or((0, 0), Image::dim);
         self.check(frames.len(), dim)?;
-        let flows = self.flow(frames, progress)?;
-        // Checked above for this shape: the transform is not planned a second time.
-        self.run_checked(flows.0, flows.1, progress)
+        let mut stream = self.stream(0, Collect { stages: true })?;
+        let mut gathered = Gathered::default();
+        progress.start(frames.len() as u64, "frames");
+        for f in frames {
+            gathered.add(stream.push_frame(f.clone())?);
+            progress.advance(1);
+        }
+        let (last, timings) = stream.finish()?;
+        gathered.add(last);
+        progress.finish();
+        Ok(gathered.output(timings))
     }
 
     /// Stage 1 only: the flow fields between consecutive frames, and its wall time.
@@ -131,7 +161,8 @@ impl Pipeline {
     }
 
     /// Stages 2 to 6 on an already computed flow volume (`flow_seconds` is recorded as the
-    /// flow stage's time), so several configurations can share one flow computation.
+    /// flow stage's time), so several configurations can share one flow computation: the
+    /// [`Stream`](super::Stream) fed the fields.
     pub fn run_on_flow(
         &self,
         flow: FlowVolume,
@@ -139,77 +170,87 @@ impl Pipeline {
         progress: &dyn Progress,
     ) -> Result<PipelineOutput, Error> {
         self.check_fields(flow.dim())?;
-        self.run_checked(flow, flow_seconds, progress)
+        let mut stream = self.stream(0, Collect { stages: true })?;
+        let mut gathered = Gathered::default();
+        let _ = progress;
+        gathered.add(stream.push_fields(flow)?);
+        let (last, mut timings) = stream.finish()?;
+        gathered.add(last);
+        timings[0].1 = flow_seconds;
+        Ok(gathered.output(timings))
+    }
+}
+
+/// A stream's updates gathered into a [`PipelineOutput`] (the stage volumes of the fields
+/// whose [`FieldStages`] were added).
+#[derive(Debug, Default)]
+pub struct Gathered {
+    fields: Vec<FieldResult>,
+    stages: Vec<FieldStages>,
+    states: Vec<(u64, TrackState)>,
+}
+
+impl Gathered {
+    /// Adds an update.
+    pub fn add(&mut self, u: StreamUpdate) {
+        self.fields.extend(u.fields);
+        self.stages.extend(u.stages);
+        self.states.extend(u.states);
     }
 
-    /// [`Pipeline::run_on_flow`] on a volume whose shape [`Pipeline::check_fields`] accepted.
-    fn run_checked(
-        &self,
-        flow: FlowVolume,
-        flow_seconds: f64,
-        progress: &dyn Progress,
-    ) -> Result<PipelineOutput, Error> {
-        let cfg = &self.config;
-        let mut timings = vec![("flow".to_string(), flow_seconds)];
-        let mut timed = |name: &str, t: Instant| timings.push((name.to_string(), t.elapsed().as_secs_f64()));
+    /// The fields gathered so far.
+    pub fn fields(&self) -> usize {
+        self.fields.len()
+    }
 
-        let t = Instant::now();
-        let mut compensated = flow.clone();
-        let camera = motion::compensate_volume(&mut compensated, &cfg.camera)?.camera;
-        timed("camera", t);
-
-        let t = Instant::now();
-        let outliers = motion::repair_outlier_frames(&mut compensated, &cfg.outliers)?.flagged;
-        timed("outliers", t);
-
-        let t = Instant::now();
-        let (cartoon, texture) = match cfg.decompose.kind_for(compensated.dim()) {
-            None => (None, None),
-            Some(kind) => {
-                // The same loop and borders as `shimmer decompose` (`decompose_volume`).
-                let d = decompose::decompose_volume(compensated.clone(), &kind, &cfg.decompose.params, progress)?;
-                progress.finish();
-                (Some(d.cartoon), Some(d.texture))
+    /// Everything gathered, with the stream's stage times.
+    pub fn output(self, timings: Vec<(String, f64)>) -> PipelineOutput {
+        let stack = |planes: Vec<Array2<Complex>>| {
+            if planes.is_empty() {
+                return FlowVolume::zeros(0, 0, 0);
             }
+            let views: Vec<_> = planes.iter().map(|p| p.view()).collect();
+            FlowVolume::from_complex(ndarray::stack(Axis(0), &views).expect("fields of one size"))
         };
-        timed("decompose", t);
-
-        let t = Instant::now();
-        let on = cartoon.as_ref().unwrap_or(&compensated);
-        let motion = detect::MotionVolumes {
-            image: &flow,
-            camera: &camera,
-        };
-        let found = detect::detect_volume_with(on, motion, &cfg.detect)?;
-        let peaks: Vec<f32> = (0..on.len())
-            .map(|k| on.plane(k).iter().map(|z| z.norm()).fold(0.0, f32::max))
-            .collect();
-        timed("detect", t);
-
-        let t = Instant::now();
-        let camera_motion: Option<&dyn track::CameraMotion> = cfg.track.camera_aware.then_some(&camera as _);
-        let tracks = track::track_detections(&found.detections, on.len(), &cfg.track, camera_motion)?;
-        timed("track", t);
-
-        let t = Instant::now();
-        let tracks = track::motion_check(tracks, &cfg.filter)?;
-        timed("filter", t);
-
-        Ok(PipelineOutput {
+        let mut flow = Vec::new();
+        let mut camera = Vec::new();
+        let mut compensated = Vec::new();
+        let mut cartoon = Vec::new();
+        let mut texture = Vec::new();
+        for s in self.stages {
+            flow.push(s.flow);
+            camera.push(s.camera);
+            compensated.push(s.compensated);
+            if let Some((c, t)) = s.parts {
+                cartoon.push(c);
+                texture.push(t);
+            }
+        }
+        let has_parts = !cartoon.is_empty();
+        let mut tracks: Vec<Track> = Vec::new();
+        let mut states = self.states;
+        states.sort_by_key(|(id, s)| (*id, s.frame));
+        for (id, s) in states {
+            match tracks.last_mut() {
+                Some(t) if t.id == id => t.states.push(s),
+                _ => tracks.push(Track { id, states: vec![s] }),
+            }
+        }
+        PipelineOutput {
             volumes: StageVolumes {
-                flow,
-                camera,
-                compensated,
-                cartoon,
-                texture,
+                flow: stack(flow),
+                camera: stack(camera),
+                compensated: stack(compensated),
+                cartoon: has_parts.then(|| stack(cartoon)),
+                texture: has_parts.then(|| stack(texture)),
             },
-            outliers,
-            thresholds: found.thresholds.iter().map(|t| t.value).collect(),
-            threshold_stats: found.thresholds,
-            peaks,
-            detections: found.detections,
+            outliers: self.fields.iter().filter(|f| f.outlier).map(|f| f.frame).collect(),
+            thresholds: self.fields.iter().map(|f| f.threshold.value).collect(),
+            threshold_stats: self.fields.iter().map(|f| f.threshold).collect(),
+            peaks: self.fields.iter().map(|f| f.peak).collect(),
+            detections: self.fields.into_iter().flat_map(|f| f.detections).collect(),
             tracks,
             timings,
-        })
+        }
     }
 }

@@ -50,7 +50,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::Error;
-use crate::core::{Measurement, Track};
+use std::collections::HashMap;
+
+use crate::core::{Measurement, Track, TrackState};
 
 /// Parameters of the motion check. The defaults are ours, chosen on the tune split
 /// (`eval/tune.toml`, `docs/choices.md`).
@@ -73,6 +75,13 @@ pub struct FilterParams {
     /// Least ratio of the net relative motion `|Σ V̄_c·g|` to its path `Σ |V̄_c|·g`. Finite,
     /// in `[0, 1]`. Default 0.75.
     pub straightness: f64,
+    /// Early decision, for streams (issue 15): a track still followed is kept as soon as the
+    /// evidence of its states so far passes the check with the two hypotheses at least this
+    /// many pixels apart (`|Σ V̄_c·g|`); other tracks are decided when they end, on their whole
+    /// life. `inf` decides every track at its end. Finite values must be ≥ `travel`. Default
+    /// 12 px, three times `travel` (chosen on the tune split, `docs/choices.md`, "Streaming"):
+    /// an object's rows are final that many pixels of relative motion after it appears.
+    pub accept_travel: f64,
 }
 
 impl Default for FilterParams {
@@ -82,6 +91,7 @@ impl Default for FilterParams {
             travel: 4.0,
             progress: 0.2,
             straightness: 0.75,
+            accept_travel: 12.0,
         }
     }
 }
@@ -98,6 +108,13 @@ impl FilterParams {
         };
         if !(self.travel.is_finite() && self.travel >= 0.0) {
             return bad("travel", self.travel, "must be a finite number ≥ 0");
+        }
+        if self.accept_travel.is_nan() || self.accept_travel < self.travel {
+            return bad(
+                "accept_travel",
+                self.accept_travel,
+                "must be a number ≥ travel (inf: decide at the end)",
+            );
         }
         for (name, v) in [("progress", self.progress), ("straightness", self.straightness)] {
             if !(0.0..=1.0).contains(&v) {
@@ -129,25 +146,40 @@ impl MotionEvidence {
     pub fn of(track: &Track) -> Result<Self, Error> {
         let mut e = MotionEvidence::default();
         let mut last: Option<(usize, Measurement)> = None;
-        for s in track.states.iter().filter(|s| s.matched) {
-            let m = s.measurement.filter(|m| m.flow.is_some()).ok_or(Error::NoRegionFlow {
-                id: track.id,
-                frame: s.frame,
-            })?;
-            if let Some((frame, prev)) = last {
-                let f = prev.flow.expect("checked when it was read");
-                let g = (s.frame - frame) as f64;
-                e.moved.0 += m.centroid.0 - prev.centroid.0;
-                e.moved.1 += m.centroid.1 - prev.centroid.1;
-                e.carried.0 += f.image.0 * g;
-                e.carried.1 += f.image.1 * g;
-                e.scene.0 += f.camera.0 * g;
-                e.scene.1 += f.camera.1 * g;
-                e.path += (f.image.0 - f.camera.0).hypot(f.image.1 - f.camera.1) * g;
-            }
-            last = Some((s.frame, m));
+        for s in &track.states {
+            e.add(track.id, s, &mut last)?;
         }
         Ok(e)
+    }
+
+    /// Adds state `s` of track `id` to the sums; `last` is the previous matched state's frame
+    /// and measurement, updated. Coasting states add nothing.
+    fn add(&mut self, id: u64, s: &TrackState, last: &mut Option<(usize, Measurement)>) -> Result<(), Error> {
+        if !s.matched {
+            return Ok(());
+        }
+        let m = s
+            .measurement
+            .filter(|m| m.flow.is_some())
+            .ok_or(Error::NoRegionFlow { id, frame: s.frame })?;
+        if let Some((frame, prev)) = *last {
+            let f = prev.flow.expect("checked when it was read");
+            let g = (s.frame - frame) as f64;
+            self.moved.0 += m.centroid.0 - prev.centroid.0;
+            self.moved.1 += m.centroid.1 - prev.centroid.1;
+            self.carried.0 += f.image.0 * g;
+            self.carried.1 += f.image.1 * g;
+            self.scene.0 += f.camera.0 * g;
+            self.scene.1 += f.camera.1 * g;
+            self.path += (f.image.0 - f.camera.0).hypot(f.image.1 - f.camera.1) * g;
+        }
+        *last = Some((s.frame, m));
+        Ok(())
+    }
+
+    /// `|A − B|`: how far apart the two hypotheses put the track (px).
+    pub fn apart(&self) -> f64 {
+        (self.carried.0 - self.scene.0).hypot(self.carried.1 - self.scene.1)
     }
 
     /// Whether the evidence decides for an object (module docs).
@@ -184,6 +216,125 @@ pub fn motion_check(tracks: Vec<Track>, params: &FilterParams) -> Result<Vec<Tra
         t.id = id;
     }
     Ok(kept)
+}
+
+/// The motion check decided online, for a stream (issue 15): fed the tracker's tracks after
+/// every step, it keeps a track as soon as its evidence so far passes with
+/// [`FilterParams::accept_travel`], and decides the others when they end, on their whole life
+/// (as [`motion_check`]). Kept tracks are numbered from 1 in the order they are kept, and
+/// their states are handed out once final: a followed track's states up to its last match,
+/// an ended track's remaining states.
+#[derive(Debug, Clone)]
+pub struct OnlineFilter {
+    params: FilterParams,
+    /// Whether the tracker reports coasting states between matches.
+    coasting: bool,
+    /// Tracks followed and not yet decided: their evidence so far.
+    pending: HashMap<u64, Pending>,
+    /// Tracks kept: tracker identifier → (our identifier, frames handed out up to).
+    kept: HashMap<u64, (u64, Option<usize>)>,
+    next_id: u64,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Pending {
+    evidence: MotionEvidence,
+    last: Option<(usize, Measurement)>,
+    /// States of the track added to `evidence`.
+    seen: usize,
+}
+
+impl OnlineFilter {
+    /// A filter with validated parameters, for a tracker that reports coasting states
+    /// between matches when `coasting` ([`super::TrackerParams::report_coasting`]).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParam`] for parameters out of range.
+    pub fn new(params: FilterParams, coasting: bool) -> Result<Self, Error> {
+        params.validate()?;
+        Ok(OnlineFilter {
+            params,
+            coasting,
+            pending: HashMap::new(),
+            kept: HashMap::new(),
+            next_id: 1,
+        })
+    }
+
+    /// Decides what it can after a tracker step: `followed` are the tracker's confirmed tracks
+    /// still followed ([`super::Tracker::confirmed`]), `ended` those that ended
+    /// ([`super::Tracker::take_ended`]). Returns the states that became final, as
+    /// `(identifier, state)` in the order of the tracks' decisions, each track's in frame
+    /// order.
+    ///
+    /// # Errors
+    /// [`Error::NoRegionFlow`] as [`motion_check`].
+    pub fn update<'a>(
+        &mut self,
+        followed: impl Iterator<Item = (u64, &'a [TrackState])>,
+        ended: Vec<Track>,
+    ) -> Result<Vec<(u64, TrackState)>, Error> {
+        let mut out = Vec::new();
+        for (id, states) in followed {
+            if !self.kept.contains_key(&id) && self.early(id, states)? {
+                self.keep(id);
+            }
+            if let Some(&mut (ours, ref mut upto)) = self.kept.get_mut(&id) {
+                // Final: the states up to the last match (coasting ones between matches only
+                // where the tracker reports them).
+                let Some(last_match) = states.iter().rposition(|s| s.matched) else {
+                    continue;
+                };
+                for s in &states[..=last_match] {
+                    if upto.is_none_or(|u| s.frame > u) && (s.matched || self.coasting) {
+                        out.push((ours, s.clone()));
+                        *upto = Some(s.frame);
+                    }
+                }
+            }
+        }
+        for t in ended {
+            self.pending.remove(&t.id);
+            if !self.kept.contains_key(&t.id) {
+                let pass = !self.params.motion_check || MotionEvidence::of(&t)?.passes(&self.params);
+                if !pass {
+                    continue;
+                }
+                self.keep(t.id);
+            }
+            let (ours, upto) = self.kept.remove(&t.id).expect("kept above");
+            out.extend(
+                t.states
+                    .into_iter()
+                    .filter(|s| upto.is_none_or(|u| s.frame > u))
+                    .map(|s| (ours, s)),
+            );
+        }
+        Ok(out)
+    }
+
+    fn keep(&mut self, id: u64) {
+        self.pending.remove(&id);
+        self.kept.insert(id, (self.next_id, None));
+        self.next_id += 1;
+    }
+
+    /// Whether a followed track is kept now: the check off, or its evidence so far passes with
+    /// the hypotheses `accept_travel` apart.
+    fn early(&mut self, id: u64, states: &[TrackState]) -> Result<bool, Error> {
+        if !self.params.motion_check {
+            return Ok(true);
+        }
+        if !self.params.accept_travel.is_finite() {
+            return Ok(false);
+        }
+        let p = self.pending.entry(id).or_default();
+        for s in &states[p.seen..] {
+            p.evidence.add(id, s, &mut p.last)?;
+        }
+        p.seen = states.len();
+        Ok(p.evidence.apart() >= self.params.accept_travel && p.evidence.passes(&self.params))
+    }
 }
 
 #[cfg(test)]

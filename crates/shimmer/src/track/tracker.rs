@@ -219,6 +219,19 @@ impl Tracker {
         self.done.push(Track { id, states });
     }
 
+    /// The confirmed tracks still followed: identifier and states so far (matched or
+    /// coasting, the last ones possibly coasting), in the order they were created.
+    pub fn confirmed(&self) -> impl Iterator<Item = (u64, &[TrackState])> {
+        self.live.iter().filter_map(|t| Some((t.id?, t.states.as_slice())))
+    }
+
+    /// The confirmed tracks that ended since the last call (as [`Tracker::finish`] reports
+    /// them), in the order they ended; a streaming caller takes them as they end so that the
+    /// tracker's memory does not grow with the stream.
+    pub fn take_ended(&mut self) -> Vec<Track> {
+        std::mem::take(&mut self.done)
+    }
+
     /// Ends every track and returns the confirmed ones, by identifier.
     pub fn finish(mut self) -> Vec<Track> {
         for t in std::mem::take(&mut self.live) {

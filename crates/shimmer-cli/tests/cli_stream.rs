@@ -1,0 +1,166 @@
+//! `shimmer detect` on a stream of windows (issue 15): the growing files are valid
+//! MOTChallenge at every flush, the JSON-lines feed agrees with them, `run.json` says how far
+//! the run got and whether it finished, and Ctrl+C leaves complete files for the frames done.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use shimmer::io::mot::{parse_mot, read_mot};
+
+fn shimmer() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_shimmer"))
+}
+
+/// A simulated `tiny` scene of `frames` frames in `dir` (frames/, gt.txt).
+fn simulate(dir: &Path, frames: usize) {
+    let out = shimmer()
+        .args([
+            "simulate",
+            "scene",
+            "--preset",
+            "tiny",
+            "--frames",
+            &frames.to_string(),
+            "-q",
+            "--out",
+        ])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn run_json(dir: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("run.json")).ok()?;
+    Some(serde_json::from_str(&text).expect("run.json is written atomically: always whole"))
+}
+
+#[test]
+fn a_windowed_run_feeds_jsonl_and_its_files_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    simulate(&sim, 30);
+    let run = dir.path().join("run");
+    let feed = dir.path().join("feed.jsonl");
+    let out = shimmer()
+        .arg("detect")
+        .arg(sim.join("frames"))
+        .args(["--window", "8", "--overlap", "2", "--no-report", "-q", "--out"])
+        .arg(&run)
+        .arg("--jsonl")
+        .arg(&feed)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let record = run_json(&run).unwrap();
+    assert_eq!(record["results"]["finished"], true);
+    assert_eq!(record["results"]["frames_done"], 30);
+    assert_eq!(record["parameters"]["stream"]["window"], 8);
+
+    // One line per field (frames 1 … 29, each once and in order), then late lines.
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&feed)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let frames: Vec<u64> = lines
+        .iter()
+        .filter(|l| l.get("late").is_none())
+        .map(|l| l["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(frames, (1..=29).collect::<Vec<_>>());
+    // The feed's track states are the rows of tracks.txt, and its detections those of
+    // detections.txt.
+    let mut fed: Vec<(u64, i64)> = lines
+        .iter()
+        .flat_map(|l| {
+            let f = l["frame"].as_u64().unwrap();
+            l["tracks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(move |t| (f, t["id"].as_i64().unwrap()))
+        })
+        .collect();
+    fed.sort();
+    let tracks = read_mot(&run.join("tracks.txt")).unwrap();
+    let mut rows: Vec<(u64, i64)> = tracks.rows.iter().map(|r| (r.frame as u64 + 1, r.id)).collect();
+    rows.sort();
+    assert_eq!(fed, rows);
+    assert!(!rows.is_empty(), "the object is tracked");
+    let fed_dets: usize = lines
+        .iter()
+        .filter_map(|l| l.get("detections"))
+        .map(|d| d.as_array().unwrap().len())
+        .sum();
+    assert_eq!(fed_dets, read_mot(&run.join("detections.txt")).unwrap().rows.len());
+}
+
+#[test]
+fn growing_files_parse_at_every_look_and_ctrl_c_leaves_complete_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    simulate(&sim, 90);
+    let run = dir.path().join("run");
+    let mut child = shimmer()
+        .arg("detect")
+        .arg(sim.join("frames"))
+        .args(["--window", "8", "--overlap", "2", "--no-report", "-q", "--out"])
+        .arg(&run)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Look at the growing files while the run goes; stop it once a few windows are done.
+    let start = Instant::now();
+    let mut looks = 0;
+    let mut done_when_stopped = None;
+    while start.elapsed() < Duration::from_secs(300) {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("finished before it was stopped: {status}");
+        }
+        for name in ["tracks.txt", "detections.txt"] {
+            if let Ok(text) = std::fs::read_to_string(run.join(name)) {
+                // Whole lines only: every flush ends a line.
+                assert!(text.is_empty() || text.ends_with('\n'), "{name}: torn line");
+                parse_mot(&run.join(name), &text).unwrap_or_else(|e| panic!("{name} at a flush: {e}"));
+                looks += 1;
+            }
+        }
+        if let Some(r) = run_json(&run) {
+            assert_eq!(r["results"]["finished"], false, "finished while it is running");
+            let done = r["results"]["frames_done"].as_u64().unwrap();
+            if done >= 20 {
+                done_when_stopped = Some(done);
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let done = done_when_stopped.expect("the run reported its progress in run.json");
+    // Ctrl+C.
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("stopped by Ctrl+C"), "{err}");
+    assert!(looks > 0);
+    let r = run_json(&run).unwrap();
+    assert_eq!(r["results"]["finished"], false);
+    let stopped = r["results"]["stopped_at_frame"].as_u64().unwrap();
+    assert!(
+        stopped >= done && stopped < 90,
+        "stopped at {stopped}, {done} done before"
+    );
+    // Complete files for the frames read: every field before the last frame read is scored.
+    let dets = read_mot(&run.join("detections.txt")).unwrap();
+    let tracks = read_mot(&run.join("tracks.txt")).unwrap();
+    assert!(dets.rows.iter().all(|r| (r.frame as u64) < stopped));
+    assert!(tracks.rows.iter().all(|r| (r.frame as u64) < stopped));
+    assert!(run.join("tracks.json").is_file());
+    // Sorted by frame, then id, in their final form.
+    let keys: Vec<_> = tracks.rows.iter().map(|r| (r.frame, r.id)).collect();
+    assert!(keys.windows(2).all(|w| w[0] <= w[1]));
+}

@@ -1,0 +1,264 @@
+//! The detector fed one field at a time (issue 15): the same thresholds, masks and
+//! detections as [`Detector::detect_flows_with`] on the whole volume, made as soon as the
+//! fields they depend on have arrived.
+//!
+//! Field `i`'s threshold pools the magnitudes of fields `i − w + 1 … i` (the past), and with
+//! [`DetectParams::integrate`] `= n` its magnitude is that of the mean of fields
+//! `i − n/2 … i + n/2`; so field `i` is final once field `i + n/2` has arrived (or the stream
+//! has ended), a delay of `n/2` fields (none without integration). The detector keeps the last
+//! `n` fields and the last `w` fields' magnitudes: its memory does not grow with the stream.
+
+use std::collections::VecDeque;
+
+use ndarray::{Array2, ArrayView2};
+use rayon::prelude::*;
+
+use super::detector::mean_of;
+use super::threshold::{pooled_threshold, robust_pooled_threshold, FieldStats, Statistics, Threshold};
+use super::{DetectParams, Detector, Error};
+use crate::core::{Complex, Detection};
+
+/// One field given to the [`OnlineDetector`]: the field detection runs on (the cartoon `u`,
+/// or `V_c`) and, for the detections' region flows, the optical flow `V` and camera flow `M`.
+#[derive(Debug, Clone)]
+pub struct StreamField {
+    /// The field detection runs on.
+    pub on: Array2<Complex>,
+    /// `V` and `M` of the same field, or `None` (no region flows).
+    pub motion: Option<(Array2<Complex>, Array2<Complex>)>,
+}
+
+/// What the detector decided for one field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldDetections {
+    /// The field's index in the stream (0 for the first field pushed).
+    pub field: usize,
+    /// Its detections, in the raster order of each region's first pixel (`frame` = `field`).
+    pub detections: Vec<Detection>,
+    /// Its threshold `T_i` with `𝔐_i`, `σ_i`.
+    pub threshold: Threshold,
+    /// The largest magnitude of the field detection ran on (before integration), px / frame.
+    pub peak: f32,
+}
+
+/// A [`Detector`] fed fields in order (module docs).
+#[derive(Debug, Clone)]
+pub struct OnlineDetector {
+    detector: Detector,
+    /// Fields from `held_from` on, as pushed.
+    held: VecDeque<StreamField>,
+    held_from: usize,
+    /// Magnitudes and summaries of the last fields detected, oldest first, up to `w`.
+    past: VecDeque<(Array2<f32>, FieldStats)>,
+    /// Fields pushed so far.
+    pushed: usize,
+    /// Fields decided so far.
+    decided: usize,
+}
+
+impl OnlineDetector {
+    /// A detector for a stream of fields; fails on parameters out of range.
+    pub fn new(params: DetectParams) -> Result<Self, Error> {
+        Ok(OnlineDetector {
+            detector: Detector::new(params)?,
+            held: VecDeque::new(),
+            held_from: 0,
+            past: VecDeque::new(),
+            pushed: 0,
+            decided: 0,
+        })
+    }
+
+    /// Fields a field waits for after it arrives: `integrate / 2`.
+    pub fn delay(&self) -> usize {
+        self.detector.params().integrate / 2
+    }
+
+    /// Adds the next fields and returns those that became final, in order.
+    ///
+    /// # Errors
+    /// As [`Detector::detect_field`] (a non-finite magnitude, naming the field).
+    pub fn push(&mut self, fields: Vec<StreamField>) -> Result<Vec<FieldDetections>, Error> {
+        self.pushed += fields.len();
+        self.held.extend(fields);
+        let ready = self.pushed.saturating_sub(self.delay());
+        self.decide(ready, false)
+    }
+
+    /// Decides every field still waiting (the stream has ended).
+    ///
+    /// # Errors
+    /// As [`OnlineDetector::push`].
+    pub fn finish(&mut self) -> Result<Vec<FieldDetections>, Error> {
+        self.decide(self.pushed, true)
+    }
+
+    /// Decides fields `decided .. ready`; `ended` when no field follows the last one pushed.
+    fn decide(&mut self, ready: usize, ended: bool) -> Result<Vec<FieldDetections>, Error> {
+        let first = self.decided;
+        if ready <= first {
+            return Ok(Vec::new());
+        }
+        let half = self.delay();
+        let params = self.detector.params().clone();
+        let held: Vec<&StreamField> = self.held.iter().collect();
+        let at = |i: usize| held[i - self.held_from];
+        // The fields that field `i`'s integration pools: those of `i − half ..= i + half`
+        // that exist (the stream's end counts as the clip's end).
+        let last = self.pushed - 1;
+        let span = |i: usize| (i.saturating_sub(half), (i + half).min(last));
+        debug_assert!(ended || (first..ready).all(|i| i + half <= last));
+        let magnitudes: Vec<Array2<f32>> = (first..ready)
+            .into_par_iter()
+            .map(|i| {
+                let (lo, hi) = span(i);
+                let planes: Vec<ArrayView2<'_, Complex>> = (lo..=hi).map(|j| at(j).on.view()).collect();
+                self.detector.magnitude_of(&planes, i - lo)
+            })
+            .collect();
+        let stats = magnitudes
+            .par_iter()
+            .zip(first..ready)
+            .map(|(m, i)| FieldStats::of(i, m.view()))
+            .collect::<Result<Vec<_>, _>>()?;
+        // Thresholds in order: each pools the `w − 1` fields before it.
+        let window = params.window;
+        let mut thresholds = Vec::with_capacity(ready - first);
+        {
+            let mut pool: Vec<(ArrayView2<'_, f32>, FieldStats)> =
+                self.past.iter().map(|(m, s)| (m.view(), *s)).collect();
+            for (m, s) in magnitudes.iter().zip(&stats) {
+                pool.push((m.view(), *s));
+                let from = pool.len().saturating_sub(window);
+                let (mags, sts): (Vec<_>, Vec<_>) = pool[from..].iter().cloned().unzip();
+                thresholds.push(match params.statistics {
+                    Statistics::Paper => pooled_threshold(&sts, params.k),
+                    Statistics::Robust => robust_pooled_threshold(&mags, &sts, params.k),
+                });
+            }
+        }
+        let out = (first..ready)
+            .into_par_iter()
+            .map(|i| {
+                let k = i - first;
+                let field = at(i);
+                let (lo, hi) = span(i);
+                // Region flows over the same fields as the magnitudes: with integration, the
+                // windowed means of the optical and camera flows.
+                let means = field.motion.as_ref().and_then(|_| {
+                    (half > 0 && last >= 1).then(|| {
+                        let pick = |which: usize| {
+                            mean_of((lo..=hi).map(|j| {
+                                let (v, m) = at(j).motion.as_ref().expect("every field has its flows");
+                                if which == 0 {
+                                    v.view()
+                                } else {
+                                    m.view()
+                                }
+                            }))
+                        };
+                        (pick(0), pick(1))
+                    })
+                });
+                let planes = match &means {
+                    Some((v, c)) => Some((v.view(), c.view())),
+                    None => field.motion.as_ref().map(|(v, m)| (v.view(), m.view())),
+                };
+                let detections = self
+                    .detector
+                    .detect_field(i, magnitudes[k].view(), &thresholds[k], planes)?;
+                let peak = field.on.iter().map(|z| z.norm()).fold(0.0, f32::max);
+                Ok(FieldDetections {
+                    field: i,
+                    detections,
+                    threshold: thresholds[k],
+                    peak,
+                })
+            })
+            .collect::<Result<Vec<_>, Error>>()?;
+        // Keep the last `w − 1` magnitudes for the thresholds to come, and the fields that a
+        // later field's integration still pools.
+        for (m, s) in magnitudes.into_iter().zip(stats) {
+            self.past.push_back((m, s));
+            if self.past.len() > window.saturating_sub(1) {
+                self.past.pop_front();
+            }
+        }
+        self.decided = ready;
+        let keep_from = ready.saturating_sub(half);
+        while self.held_from < keep_from && !self.held.is_empty() {
+            self.held.pop_front();
+            self.held_from += 1;
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::FlowVolume;
+    use crate::detect::{Detector, MotionVolumes};
+    use ndarray::Array3;
+
+    /// A volume of `t` fields with a blob moving over a textured background, and flows `V`
+    /// and `M` to go with it.
+    fn volumes(t: usize) -> (FlowVolume, FlowVolume, FlowVolume) {
+        let (h, w) = (40, 48);
+        let noise = |i: usize, r: usize, c: usize| ((i * 131 + r * 31 + c * 17) % 23) as f32 / 46.0;
+        let on = Array3::from_shape_fn((t, h, w), |(i, r, c)| {
+            let (cx, cy) = (8.0 + 1.5 * i as f32, 20.0);
+            let inside = (c as f32 - cx).hypot(r as f32 - cy) < 5.0;
+            Complex::new(noise(i, r, c) + if inside { 6.0 } else { 0.0 }, 0.1 * noise(i, c, r))
+        });
+        let v = on.mapv(|z| z + Complex::new(0.5, 0.0));
+        let m = Array3::from_elem((t, h, w), Complex::new(0.5, 0.0));
+        (
+            FlowVolume::from_complex(on),
+            FlowVolume::from_complex(v),
+            FlowVolume::from_complex(m),
+        )
+    }
+
+    #[test]
+    fn fields_pushed_in_any_batches_give_the_whole_volumes_detections() {
+        let (on, v, m) = volumes(17);
+        for (integrate, statistics) in [(1, Statistics::Robust), (5, Statistics::Robust), (3, Statistics::Paper)] {
+            let params = DetectParams {
+                integrate,
+                statistics,
+                ..DetectParams::default()
+            };
+            let whole = Detector::new(params.clone())
+                .unwrap()
+                .detect_flows_with(&on, Some(MotionVolumes { image: &v, camera: &m }))
+                .unwrap();
+            for batch in [1, 4, 17] {
+                let mut det = OnlineDetector::new(params.clone()).unwrap();
+                let mut got = Vec::new();
+                let fields: Vec<StreamField> = (0..on.len())
+                    .map(|i| StreamField {
+                        on: on.plane(i).to_owned(),
+                        motion: Some((v.plane(i).to_owned(), m.plane(i).to_owned())),
+                    })
+                    .collect();
+                let mut pushed = 0;
+                for chunk in fields.chunks(batch) {
+                    pushed += chunk.len();
+                    let out = det.push(chunk.to_vec()).unwrap();
+                    // Every field is final `integrate / 2` fields after it arrives, not later.
+                    assert_eq!(got.len() + out.len(), pushed.saturating_sub(integrate / 2));
+                    got.extend(out);
+                }
+                got.extend(det.finish().unwrap());
+                assert_eq!(got.len(), on.len());
+                // Bit for bit: the same sums in the same order.
+                let dets: Vec<Detection> = got.iter().flat_map(|f| f.detections.clone()).collect();
+                assert_eq!(dets, whole.detections, "integrate {integrate}, batch {batch}");
+                let th: Vec<Threshold> = got.iter().map(|f| f.threshold).collect();
+                assert_eq!(th, whole.thresholds, "integrate {integrate}, batch {batch}");
+                assert!(!dets.is_empty());
+            }
+        }
+    }
+}

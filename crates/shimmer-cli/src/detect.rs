@@ -26,9 +26,14 @@ Examples:
 /// `shimmer detect` options.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// A folder of frames or a video file.
+    /// A folder of frames, a video file, or `-` for standard input (YUV4MPEG2 as
+    /// `ffmpeg … -f yuv4mpegpipe -` writes it, or any format with `--input-format`).
     #[arg(required_unless_present = "print_config")]
     pub input: Option<PathBuf>,
+    /// The format of standard input for ffmpeg to read (`-f` of ffmpeg: mpegts, h264,
+    /// matroska, … or `auto`); without it, standard input must be YUV4MPEG2.
+    #[arg(long, value_name = "FMT")]
+    pub input_format: Option<String>,
     /// Folder to write into (created if missing; never an input folder).
     #[arg(long, short, value_name = "DIR", required_unless_present = "print_config")]
     pub out: Option<PathBuf>,
@@ -450,6 +455,9 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         out: args.out.clone().expect("clap requires --out without --print-config"),
     };
     let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    if input == Path::new("-") {
+        return run_stdin(ctx, &args, &cfg, &pipeline, out_args);
+    }
     let seq: Sequence = args.read.open(&input)?;
     seq.require_frames(shimmer::pipeline::MIN_FRAMES)?;
     // Every stage's plan for this clip's shape, before any frame is read.
@@ -497,6 +505,64 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             jsonl: args.jsonl.as_deref(),
         },
     )?;
+    finish_run(&summary, eval.as_ref(), &dir);
+    Ok(())
+}
+
+/// `detect -`: frames from standard input, of unknown number.
+fn run_stdin(
+    ctx: &Context,
+    args: &Args,
+    cfg: &PipelineConfig,
+    pipeline: &Pipeline,
+    out_args: OutArgs,
+) -> anyhow::Result<()> {
+    let name = shimmer::io::pipe::STDIN_NAME;
+    if args.masks {
+        return Err(bad_input(format!(
+            "{name}: --masks needs the whole clip in one window, and a pipe's length is not known"
+        )));
+    }
+    let frames = shimmer::io::PipeFrames::stdin(args.input_format.as_deref(), &args.read.read_options())?;
+    let dim = frames.dim();
+    // Every stage's plan for one window of this size (a pipe's length is not known).
+    let window = if cfg.stream.window == 0 { 64 } else { cfg.stream.window };
+    pipeline
+        .check(window + 1, dim)
+        .map_err(|e| bad_input(format!("{name}: {e}")))?;
+    let truth = args.truth.as_deref().map(|p| read_truth(p, usize::MAX)).transpose()?;
+    let dir = out_args.prepare(&[])?;
+    let mut record = RunRecord::start(serde_json::to_value(cfg)?);
+    record.results.insert("input".into(), name.into());
+    if shimmer::io::ffmpeg_available() {
+        record.versions.insert("ffmpeg".into(), ffmpeg_version());
+    }
+    ctx.say(format!("reading frames of {}×{} from standard input", dim.1, dim.0));
+    let (summary, eval) = detect_frames(
+        ctx,
+        &dir,
+        Frames {
+            frames: Box::new(frames.map(|f| f.map_err(anyhow::Error::from))),
+            total: None,
+            fps: None,
+        },
+        pipeline,
+        truth.as_ref(),
+        &mut record,
+        &Outputs {
+            save_stages: args.save_stages,
+            report: !args.no_report,
+            masks: false,
+            title: "standard input",
+            jsonl: args.jsonl.as_deref(),
+        },
+    )?;
+    finish_run(&summary, eval.as_ref(), &dir);
+    Ok(())
+}
+
+/// What `detect` prints at the end (and its exit code after Ctrl+C).
+fn finish_run(summary: &Summary, eval: Option<&shimmer::metrics::Evaluation>, dir: &Path) {
     println!(
         "{} track(s), {} detection(s) in {} frame(s)",
         summary.tracks, summary.detections, summary.frames
@@ -517,7 +583,6 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         );
         std::process::exit(130);
     }
-    Ok(())
 }
 
 /// The fingerprint of a sequence's files (the frames of a folder, or the video).

@@ -164,3 +164,73 @@ fn growing_files_parse_at_every_look_and_ctrl_c_leaves_complete_files() {
     let keys: Vec<_> = tracks.rows.iter().map(|r| (r.frame, r.id)).collect();
     assert!(keys.windows(2).all(|w| w[0] <= w[1]));
 }
+
+#[test]
+fn standard_input_gives_the_tracks_of_the_file() {
+    if Command::new("ffmpeg").arg("-version").output().is_err() {
+        eprintln!("skipped: ffmpeg is not installed (CI installs it)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    simulate(&sim, 24);
+    let detect = |out: &str, extra: &[&str], stdin: Stdio| {
+        let o = shimmer()
+            .arg("detect")
+            .args(extra)
+            .args(["--no-report", "-q", "--out"])
+            .arg(dir.path().join(out))
+            .stdin(stdin)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{out}: {}", String::from_utf8_lossy(&o.stderr));
+        (
+            std::fs::read_to_string(dir.path().join(out).join("tracks.txt")).unwrap(),
+            std::fs::read_to_string(dir.path().join(out).join("detections.txt")).unwrap(),
+        )
+    };
+    let file = detect("file", &[sim.join("frames").to_str().unwrap()], Stdio::null());
+    assert!(!file.0.is_empty());
+    // YUV4MPEG2 from ffmpeg (8-bit grey frames pass exactly).
+    let y4m = Command::new("ffmpeg")
+        .args(["-loglevel", "error", "-i"])
+        .arg(sim.join("frames/%06d.png"))
+        .args(["-f", "yuv4mpegpipe", "-pix_fmt", "gray", "-strict", "-1", "-"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert_eq!(detect("y4m", &["-"], Stdio::from(y4m.stdout.unwrap())), file);
+    // Any format ffmpeg reads from a pipe, with --input-format: here the PNG files themselves.
+    let mut pngs: Vec<_> = std::fs::read_dir(sim.join("frames"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    pngs.sort();
+    let cat = Command::new("cat").args(&pngs).stdout(Stdio::piped()).spawn().unwrap();
+    assert_eq!(
+        detect(
+            "png",
+            &["-", "--input-format", "image2pipe"],
+            Stdio::from(cat.stdout.unwrap())
+        ),
+        file
+    );
+    // Something else on the pipe: one line naming standard input, exit 2.
+    let echo = Command::new("echo")
+        .arg("hello")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let o = shimmer()
+        .args(["detect", "-", "-q", "--out"])
+        .arg(dir.path().join("bad"))
+        .stdin(Stdio::from(echo.stdout.unwrap()))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("<stdin>") && err.contains("not a YUV4MPEG2 stream"),
+        "{err}"
+    );
+}

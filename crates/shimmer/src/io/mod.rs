@@ -12,11 +12,13 @@ mod image_file;
 pub mod mot;
 mod natsort;
 mod output;
+pub mod pipe;
 pub mod run_record;
 mod sequence;
 mod video;
 
 pub use atomic::{write_atomic, write_bytes_atomic};
+pub use pipe::PipeFrames;
 
 /// Entry points for the fuzz targets (`fuzz/` at the repository root) and their corpus tests:
 /// the parsers that shimmer otherwise reaches only through a file or a program's answer. Not

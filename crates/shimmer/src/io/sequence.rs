@@ -435,6 +435,16 @@ pub fn read_label_folder(dir: &Path, opts: &ReadOptions) -> Result<Vec<Array2<u3
         .collect()
 }
 
+/// `(w, h)` scaled by `f` as frames are ([`ReadOptions::scale`]).
+pub(super) fn scaled_dim((w, h): (usize, usize), f: f64) -> (usize, usize) {
+    (scaled(w, f), scaled(h, f))
+}
+
+/// A grey image resampled to `w × h` as frames are ([`ReadOptions::scale`]).
+pub(super) fn resize_grey(img: &Image, w: usize, h: usize) -> Image {
+    resize(img, w, h)
+}
+
 fn scaled(n: usize, f: f64) -> usize {
     ((n as f64 * f).round() as usize).max(1)
 }

@@ -149,7 +149,7 @@ impl PipeFrames {
         if w == 0 || h == 0 {
             return Err(bad(format!("the header {text:?} gives no frame size")));
         }
-        let (cw, ch) = ((w + 1) / 2, (h + 1) / 2);
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
         // C420jpeg, C420paldv, C420mpeg2, C422, C444 (8 bits), C420p10, C444p12 … (more), Cmono.
         let (layout, rest) = colour.split_at(colour.len().min(3));
         let bits: u32 = match (colour.as_str(), rest.strip_prefix('p')) {

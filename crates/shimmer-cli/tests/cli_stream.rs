@@ -192,14 +192,16 @@ fn standard_input_gives_the_tracks_of_the_file() {
     let file = detect("file", &[sim.join("frames").to_str().unwrap()], Stdio::null());
     assert!(!file.0.is_empty());
     // YUV4MPEG2 from ffmpeg (8-bit grey frames pass exactly).
-    let y4m = Command::new("ffmpeg")
+    let mut y4m = Command::new("ffmpeg")
         .args(["-loglevel", "error", "-i"])
         .arg(sim.join("frames/%06d.png"))
         .args(["-f", "yuv4mpegpipe", "-pix_fmt", "gray", "-strict", "-1", "-"])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    assert_eq!(detect("y4m", &["-"], Stdio::from(y4m.stdout.unwrap())), file);
+    let piped = Stdio::from(y4m.stdout.take().unwrap());
+    assert_eq!(detect("y4m", &["-"], piped), file);
+    assert!(y4m.wait().unwrap().success());
     // Any format ffmpeg reads from a pipe, with --input-format: here the PNG files themselves.
     let mut pngs: Vec<_> = std::fs::read_dir(sim.join("frames"))
         .unwrap()
@@ -216,7 +218,7 @@ fn standard_input_gives_the_tracks_of_the_file() {
         file
     );
     // Something else on the pipe: one line naming standard input, exit 2.
-    let echo = Command::new("echo")
+    let mut echo = Command::new("echo")
         .arg("hello")
         .stdout(Stdio::piped())
         .spawn()
@@ -224,9 +226,10 @@ fn standard_input_gives_the_tracks_of_the_file() {
     let o = shimmer()
         .args(["detect", "-", "-q", "--out"])
         .arg(dir.path().join("bad"))
-        .stdin(Stdio::from(echo.stdout.unwrap()))
+        .stdin(Stdio::from(echo.stdout.take().unwrap()))
         .output()
         .unwrap();
+    echo.wait().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(

@@ -208,15 +208,10 @@ fn standard_input_gives_the_tracks_of_the_file() {
         .map(|e| e.unwrap().path())
         .collect();
     pngs.sort();
-    let cat = Command::new("cat").args(&pngs).stdout(Stdio::piped()).spawn().unwrap();
-    assert_eq!(
-        detect(
-            "png",
-            &["-", "--input-format", "image2pipe"],
-            Stdio::from(cat.stdout.unwrap())
-        ),
-        file
-    );
+    let mut cat = Command::new("cat").args(&pngs).stdout(Stdio::piped()).spawn().unwrap();
+    let piped = Stdio::from(cat.stdout.take().unwrap());
+    assert_eq!(detect("png", &["-", "--input-format", "image2pipe"], piped), file);
+    assert!(cat.wait().unwrap().success());
     // Something else on the pipe: one line naming standard input, exit 2.
     let mut echo = Command::new("echo")
         .arg("hello")

@@ -22,6 +22,26 @@ pub struct MotionVolumes<'a> {
     pub camera: &'a FlowVolume,
 }
 
+/// [`MotionVolumes`] as array views (`T × H × W` each), for a caller whose flows are not in
+/// [`FlowVolume`]s (memory it does not own, such as a numpy array): see
+/// [`Detector::detect_views`].
+#[derive(Debug, Clone, Copy)]
+pub struct MotionViews<'a> {
+    /// The optical flow `V`.
+    pub image: ArrayView3<'a, Complex>,
+    /// The camera-model flow `M`.
+    pub camera: ArrayView3<'a, Complex>,
+}
+
+impl<'a> From<MotionVolumes<'a>> for MotionViews<'a> {
+    fn from(m: MotionVolumes<'a>) -> Self {
+        MotionViews {
+            image: m.image.as_complex().view(),
+            camera: m.camera.as_complex().view(),
+        }
+    }
+}
+
 /// The detections of a whole volume, with each field's threshold.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VolumeDetections {
@@ -145,21 +165,27 @@ impl Detector {
     /// [`DetectParams::integrate`] `= n > 1` the magnitude of the mean of the `n` fields
     /// centred on `i` (those inside the clip).
     pub fn field_magnitude(&self, flows: &FlowVolume, i: usize) -> Array2<f32> {
+        self.view_magnitude(flows.as_complex().view(), i)
+    }
+
+    /// [`Detector::field_magnitude`] of a `T × H × W` view.
+    fn view_magnitude(&self, flows: ArrayView3<'_, Complex>, i: usize) -> Array2<f32> {
         match self.field_mean(flows, i) {
             Some(mean) => mean.mapv(|z| z.norm()),
-            None => flows.plane(i).mapv(|z| z.norm()),
+            None => flows.index_axis(Axis(0), i).mapv(|z| z.norm()),
         }
     }
 
     /// With [`DetectParams::integrate`] `= n > 1`, the mean of the `n` fields of `volume`
     /// centred on field `i` (those inside the clip); `None` without integration.
-    fn field_mean(&self, volume: &FlowVolume, i: usize) -> Option<Array2<Complex>> {
+    fn field_mean(&self, volume: ArrayView3<'_, Complex>, i: usize) -> Option<Array2<Complex>> {
         let half = self.params.integrate / 2;
-        if half == 0 || volume.len() < 2 {
+        let len = volume.len_of(Axis(0));
+        if half == 0 || len < 2 {
             return None;
         }
-        let (lo, hi) = (i.saturating_sub(half), (i + half).min(volume.len() - 1));
-        Some(mean_of((lo..=hi).map(|j| volume.plane(j))))
+        let (lo, hi) = (i.saturating_sub(half), (i + half).min(len - 1));
+        Some(mean_of((lo..=hi).map(|j| volume.index_axis(Axis(0), j))))
     }
 
     /// The magnitudes of one field detection runs on, from the fields its integration pools
@@ -201,6 +227,17 @@ impl Detector {
         flows: &FlowVolume,
         motion: Option<MotionVolumes<'_>>,
     ) -> Result<VolumeDetections, Error> {
+        self.detect_views(flows.as_complex().view(), motion.map(MotionViews::from))
+    }
+
+    /// [`Detector::detect_flows_with`] on array views of the flows (any strides), so that a
+    /// caller need not copy memory it does not own into a [`FlowVolume`].
+    pub fn detect_views(
+        &self,
+        flows: ArrayView3<'_, Complex>,
+        motion: Option<MotionViews<'_>>,
+    ) -> Result<VolumeDetections, Error> {
+        let len = flows.len_of(Axis(0));
         if let Some(m) = motion {
             for (name, v) in [("optical flow", m.image), ("camera flow", m.camera)] {
                 if v.dim() != flows.dim() {
@@ -212,19 +249,19 @@ impl Detector {
                 }
             }
         }
-        let magnitude = |i: usize| self.field_magnitude(flows, i);
+        let magnitude = |i: usize| self.view_magnitude(flows, i);
         // The robust statistics need every field's magnitudes at once: they are computed once
         // and kept for the statistics and the detection. The paper's need only each field's
         // summary: each field's magnitudes are made where they are used and dropped.
         let kept: Option<Vec<Array2<f32>>> = match self.params.statistics {
-            Statistics::Robust => Some((0..flows.len()).into_par_iter().map(magnitude).collect()),
+            Statistics::Robust => Some((0..len).into_par_iter().map(magnitude).collect()),
             Statistics::Paper => None,
         };
         let field = |i: usize| match &kept {
             Some(m) => Cow::Borrowed(&m[i]),
             None => Cow::Owned(magnitude(i)),
         };
-        let stats = (0..flows.len())
+        let stats = (0..len)
             .into_par_iter()
             .map(|i| FieldStats::of(i, field(i).view()))
             .collect::<Result<Vec<_>, _>>()?;
@@ -235,7 +272,7 @@ impl Detector {
                 robust_thresholds(&views, &stats, self.params.window, self.params.k)
             }
         };
-        let per_field = (0..flows.len())
+        let per_field = (0..len)
             .into_par_iter()
             .map(|i| {
                 // Region flows over the same fields as the magnitudes: with integration, the
@@ -243,7 +280,12 @@ impl Detector {
                 let means = motion.and_then(|m| Some((self.field_mean(m.image, i)?, self.field_mean(m.camera, i)?)));
                 let planes = match &means {
                     Some((v, c)) => Some((v.view(), c.view())),
-                    None => motion.map(|m| (m.image.plane(i), m.camera.plane(i))),
+                    None => motion.map(|m| {
+                        (
+                            m.image.index_axis_move(Axis(0), i),
+                            m.camera.index_axis_move(Axis(0), i),
+                        )
+                    }),
                 };
                 self.detect_field(i, field(i).view(), &th[i], planes)
             })

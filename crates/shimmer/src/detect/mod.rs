@@ -42,7 +42,7 @@ pub mod threshold;
 
 use serde::{Deserialize, Serialize};
 
-pub use detector::{detect_volume, detect_volume_with, Detector, MotionVolumes, VolumeDetections};
+pub use detector::{detect_volume, detect_volume_with, Detector, MotionViews, MotionVolumes, VolumeDetections};
 pub use online::{FieldDetections, OnlineDetector, StreamField};
 pub use threshold::{Statistics, Threshold};
 

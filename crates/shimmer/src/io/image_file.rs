@@ -109,14 +109,14 @@ fn to_grey(img: DynamicImage) -> ImageFile {
         _ => BitDepth::Float,
     };
     let data: Vec<f32> = match img {
-        DynamicImage::ImageLuma8(b) => b.into_raw().into_iter().map(f32::from).collect(),
-        DynamicImage::ImageLuma16(b) => b.into_raw().into_iter().map(|s| f32::from(s) / 257.0).collect(),
-        DynamicImage::ImageLumaA8(b) => b.into_raw().chunks_exact(2).map(|p| f32::from(p[0])).collect(),
-        DynamicImage::ImageLumaA16(b) => b.into_raw().chunks_exact(2).map(|p| f32::from(p[0]) / 257.0).collect(),
-        DynamicImage::ImageRgb8(b) => luma(b.as_raw(), 3, 1.0),
-        DynamicImage::ImageRgba8(b) => luma(b.as_raw(), 4, 1.0),
-        DynamicImage::ImageRgb16(b) => luma(b.as_raw(), 3, 1.0 / 257.0),
-        DynamicImage::ImageRgba16(b) => luma(b.as_raw(), 4, 1.0 / 257.0),
+        DynamicImage::ImageLuma8(b) => grey_levels(Samples::Eight(b.as_raw()), 1),
+        DynamicImage::ImageLuma16(b) => grey_levels(Samples::Sixteen(b.as_raw()), 1),
+        DynamicImage::ImageLumaA8(b) => grey_levels(Samples::Eight(b.as_raw()), 2),
+        DynamicImage::ImageLumaA16(b) => grey_levels(Samples::Sixteen(b.as_raw()), 2),
+        DynamicImage::ImageRgb8(b) => grey_levels(Samples::Eight(b.as_raw()), 3),
+        DynamicImage::ImageRgba8(b) => grey_levels(Samples::Eight(b.as_raw()), 4),
+        DynamicImage::ImageRgb16(b) => grey_levels(Samples::Sixteen(b.as_raw()), 3),
+        DynamicImage::ImageRgba16(b) => grey_levels(Samples::Sixteen(b.as_raw()), 4),
         other => {
             let rgb = other.into_rgb32f();
             luma(rgb.as_raw(), 3, 255.0)
@@ -126,6 +126,36 @@ fn to_grey(img: DynamicImage) -> ImageFile {
         image: Array2::from_shape_vec((h, w), data).expect("decoder returned h × w pixels"),
         bit_depth,
         channels,
+    }
+}
+
+/// Pixels held in memory as interleaved samples (a frame from a decoder or a camera of the
+/// caller's own, a numpy array), for [`grey_levels`].
+#[derive(Debug, Clone, Copy)]
+pub enum Samples<'a> {
+    /// 8-bit samples.
+    Eight(&'a [u8]),
+    /// 16-bit samples.
+    Sixteen(&'a [u16]),
+    /// Samples already on the grey-level scale `[0, 255]` (taken as they are).
+    Levels(&'a [f32]),
+}
+
+/// The grey levels of pixels held as interleaved samples, `channels` per pixel (1: grey, 2:
+/// grey and alpha, 3: RGB, 4: RGBA), converted as [`read_image`] converts a file's: 8-bit
+/// samples as they are, 16-bit ones divided by 257, colour to Rec. 601 luma, alpha ignored.
+///
+/// # Panics
+/// If `channels` is not 1 to 4 (a programmer error: the caller knows its layout).
+pub fn grey_levels(samples: Samples<'_>, channels: usize) -> Vec<f32> {
+    assert!((1..=4).contains(&channels), "1 to 4 channels, not {channels}");
+    match (samples, channels) {
+        (Samples::Eight(raw), 1 | 2) => raw.iter().step_by(channels).map(|&s| f32::from(s)).collect(),
+        (Samples::Sixteen(raw), 1 | 2) => raw.iter().step_by(channels).map(|&s| f32::from(s) / 257.0).collect(),
+        (Samples::Levels(raw), 1 | 2) => raw.iter().step_by(channels).copied().collect(),
+        (Samples::Eight(raw), _) => luma(raw, channels, 1.0),
+        (Samples::Sixteen(raw), _) => luma(raw, channels, 1.0 / 257.0),
+        (Samples::Levels(raw), _) => luma(raw, channels, 1.0),
     }
 }
 

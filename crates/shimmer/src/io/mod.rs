@@ -47,7 +47,8 @@ pub mod fuzzing {
 }
 pub use error::Error;
 pub use image_file::{
-    read_image, read_image_bytes, read_labels, write_label_png, write_png, write_rgb_png, BitDepth, ImageFile,
+    grey_levels, read_image, read_image_bytes, read_labels, write_label_png, write_png, write_rgb_png, BitDepth,
+    ImageFile, Samples,
 };
 pub use natsort::natural_cmp;
 pub use output::prepare_out_dir;

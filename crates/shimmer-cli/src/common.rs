@@ -178,6 +178,8 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
             || cause.is::<shimmer::motion::Error>()
             || cause.is::<shimmer::decompose::Error>()
             || cause.is::<shimmer::pipeline::Error>()
+            || cause.is::<shimmer::pipeline::shard::Error>()
+            || cause.is::<shimmer::pipeline::merge::Error>()
         {
             return 2;
         }

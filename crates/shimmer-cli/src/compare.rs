@@ -187,7 +187,7 @@ fn compare_frames(
         });
         let sub = dir.join(name);
         std::fs::create_dir_all(&sub)?;
-        let eval = write_results(&sub, &out, false, Some(truth))?.expect("truth was given");
+        let eval = write_results(&sub, &out, false, Some(truth), 0)?.expect("truth was given");
         let r = &eval.paper.rates;
         rows.push(CompareRow {
             flow: name.to_string(),

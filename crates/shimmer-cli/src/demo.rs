@@ -80,6 +80,8 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             masks: false,
             title: "demo: courtyard1 (simulated)",
             jsonl: None,
+            frame_offset: 0,
+            shard_filter: None,
         },
     )?;
 

@@ -21,7 +21,8 @@ Examples:
   shimmer detect clip.mp4 --out run/ --truth gt.txt    also score against ground truth
   shimmer detect clip/ --out run/ --transform none     detect on the compensated flow directly
   shimmer detect --print-config > my.toml              every parameter, as a file to edit
-  shimmer detect clip/ --out run/ --config my.toml --save-stages";
+  shimmer detect clip/ --out run/ --config my.toml --save-stages
+  shimmer detect clip.mp4 --out shards/1 --shard 1/4   the second of 4 frame ranges (then `shimmer merge`)";
 
 /// `shimmer detect` options.
 #[derive(clap::Args, Debug)]
@@ -79,6 +80,16 @@ pub struct Args {
     /// tracks with id, box, velocity, score) to FILE, or to standard output with `-`.
     #[arg(long, value_name = "FILE|-")]
     pub jsonl: Option<PathBuf>,
+    /// Run the I-th (0-based) of N consecutive frame ranges of the input, e.g. `--shard
+    /// $SLURM_ARRAY_TASK_ID/8` in a job array: outputs use the whole input's frame numbers,
+    /// `shimmer merge` joins the shards, and a shard whose folder holds its finished output
+    /// skips its work.
+    #[arg(long, value_name = "I/N", conflicts_with_all = ["frames", "masks", "save_stages"])]
+    pub shard: Option<shimmer::pipeline::ShardSpec>,
+    /// Frames a shard reads beyond its own on each side (warm-up and association across the
+    /// seam; docs/cluster.md says how the default was measured).
+    #[arg(long, value_name = "K", default_value_t = crate::shard::DEFAULT_OVERLAP, requires = "shard")]
+    pub shard_overlap: usize,
 }
 
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
@@ -168,19 +179,23 @@ fn write_volume(dir: &Path, vol: &FlowVolume) -> anyhow::Result<()> {
 
 /// Writes a run's results into `dir`: tracks, detections, `tracks.json`, optionally the
 /// stages, and the scores when truth is given (returned).
+///
+/// Tracks and detections are written with `frame_offset` added to their frames (a shard's
+/// frames in the whole input; 0 otherwise); scores are computed in `out`'s own frames, as the
+/// truth is given.
 pub fn write_results(
     dir: &Path,
     out: &PipelineOutput,
     save_stages: bool,
     truth: Option<&MotFile>,
+    frame_offset: usize,
 ) -> anyhow::Result<Option<shimmer::metrics::Evaluation>> {
     let pred = track_rows(&out.tracks);
-    write_mot(&dir.join("tracks.txt"), &MotFile::new(pred.clone()))?;
-    write_mot(
-        &dir.join("detections.txt"),
-        &MotFile::new(detection_rows(&out.detections)),
-    )?;
-    write_bytes_atomic(&dir.join("tracks.json"), tracks_json(&out.tracks).as_bytes())?;
+    let tracks = shimmer::pipeline::offset_tracks(&out.tracks, frame_offset);
+    let detections = shimmer::pipeline::offset_detections(&out.detections, frame_offset);
+    write_mot(&dir.join("tracks.txt"), &MotFile::new(track_rows(&tracks)))?;
+    write_mot(&dir.join("detections.txt"), &MotFile::new(detection_rows(&detections)))?;
+    write_bytes_atomic(&dir.join("tracks.json"), tracks_json(&tracks).as_bytes())?;
     if save_stages {
         let v = &out.volumes;
         write_volume(&dir.join("stages/flow"), &v.flow)?;
@@ -194,7 +209,7 @@ pub fn write_results(
     let Some(gt) = truth else { return Ok(None) };
     // Flow field k maps frame k to k + 1, so the last frame has no field and no detection:
     // scores cover the frames that have a flow field.
-    let fields = out.volumes.flow.len();
+    let fields = out.thresholds.len();
     let gt_rows: Vec<MotRow> = gt.rows.iter().filter(|r| r.frame < fields).cloned().collect();
     let eval = shimmer::metrics::evaluate(&gt_rows, &pred, &shimmer::metrics::MotParams::default())?;
     let mut text = serde_json::to_string_pretty(&eval_json(&eval)).expect("plain data");
@@ -243,6 +258,11 @@ pub struct Outputs<'a> {
     pub masks: bool,
     /// The report's title.
     pub title: &'a str,
+    /// Added to the frames of the written tracks and detections (a shard's first frame in
+    /// the whole input; 0 otherwise).
+    pub frame_offset: usize,
+    /// A shard's motion check, deferred by its pipeline (`crate::shard::defer_motion_check`).
+    pub shard_filter: Option<&'a shimmer::track::FilterParams>,
     /// The JSON-lines feed (`-`: standard output).
     pub jsonl: Option<&'a Path>,
 }
@@ -340,8 +360,7 @@ pub fn detect_frames(
             u.stages.retain(|s| s.frame < sample);
             gathered.add(u);
             if has_fields {
-                record.results.insert("frames_done".into(), done.into());
-                record.results.insert("finished".into(), false.into());
+                record.frames_done = Some(done);
                 record.write(&run_json)?;
             }
             Ok(())
@@ -377,8 +396,13 @@ pub fn detect_frames(
             seconds: *seconds,
         });
     }
-    let out = gathered.output(timings);
-    let eval = record.time("write", || write_results(dir, &out, false, truth))?;
+    let mut out = gathered.output(timings);
+    if let Some(filter) = outputs.shard_filter {
+        record.time("shard_filter", || {
+            crate::shard::defer_motion_check(dir, &mut out, filter, outputs.frame_offset)
+        })?;
+    }
+    let eval = record.time("write", || write_results(dir, &out, false, truth, outputs.frame_offset))?;
     if outputs.masks {
         if !fits {
             // Refused before the run by `detect`; `demo` always fits.
@@ -394,7 +418,7 @@ pub fn detect_frames(
     if let Some(e) = &eval {
         record.results.insert("metrics".into(), eval_json(e));
     }
-    record.results.insert("frames_done".into(), frames_in.into());
+    record.frames_done = Some(frames_in);
     if outputs.report && !out.volumes.flow.is_empty() {
         let rows: Option<&[MotRow]> = truth.map(|t| t.rows.as_slice());
         let figures = record.time("figures", || {
@@ -403,11 +427,14 @@ pub fn detect_frames(
         record.write(&run_json)?;
         report::write_report(dir, outputs.title, &figures)?;
     }
-    record.results.insert("finished".into(), (!interrupted).into());
     if interrupted {
+        // Complete files for the frames read, but not the whole input: not finished.
         record.results.insert("stopped_at_frame".into(), frames_in.into());
+        record.write(&run_json)?;
+    } else {
+        // The last write: the record marked finished, after every output.
+        record.finish(&run_json, Some(frames_in))?;
     }
-    record.write(&run_json)?;
     Ok((
         Summary {
             tracks: out.tracks.len(),
@@ -454,11 +481,26 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let out_args = OutArgs {
         out: args.out.clone().expect("clap requires --out without --print-config"),
     };
-    let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    // --shard: the shard's frames of the whole input and its configuration (crate::shard).
+    let shard = args
+        .shard
+        .map(|spec| crate::shard::DetectShard::plan(&input, &args.read, spec, args.shard_overlap, &cfg))
+        .transpose()?;
+    let cfg = shard.as_ref().map_or(cfg, |s| s.config.clone());
+    let pipeline = Pipeline::new(shard.as_ref().map_or(cfg.clone(), |s| s.pipeline_config()))
+        .map_err(|e| bad_input(format!("configuration: {e}")))?;
     if input == Path::new("-") {
+        if shard.is_some() {
+            return Err(bad_input(
+                "--shard needs a file or folder: a pipe's frames cannot be shared out",
+            ));
+        }
         return run_stdin(ctx, &args, &cfg, &pipeline, out_args);
     }
-    let seq: Sequence = args.read.open(&input)?;
+    let seq: Sequence = match &shard {
+        Some(s) => s.open()?,
+        None => args.read.open(&input)?,
+    };
     seq.require_frames(shimmer::pipeline::MIN_FRAMES)?;
     // Every stage's plan for this clip's shape, before any frame is read.
     pipeline
@@ -473,11 +515,22 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             cfg.stream.window
         )));
     }
-    let truth = args.truth.as_deref().map(|p| read_truth(p, seq.len())).transpose()?;
+    let truth = match (&shard, args.truth.as_deref()) {
+        (Some(s), Some(p)) => Some(s.read_truth(p)?),
+        (None, Some(p)) => Some(read_truth(p, seq.len())?),
+        (_, None) => None,
+    };
     let dir = out_args.prepare(&[&input])?;
 
     let mut record = RunRecord::start(serde_json::to_value(&cfg)?);
-    record.inputs.push(fingerprint(&seq)?);
+    match &shard {
+        Some(s) => {
+            if s.prepare_record(ctx, &mut record, &dir, args.truth.as_deref())? {
+                return Ok(());
+            }
+        }
+        None => record.inputs.push(fingerprint(&seq)?),
+    }
     if shimmer::io::ffmpeg_available() {
         record.versions.insert("ffmpeg".into(), ffmpeg_version());
     }
@@ -502,6 +555,8 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             report: !args.no_report,
             masks: args.masks,
             title: &title,
+            frame_offset: shard.as_ref().map_or(0, |s| s.range.offset()),
+            shard_filter: shard.as_ref().map(|s| &s.config.filter),
             jsonl: args.jsonl.as_deref(),
         },
     )?;
@@ -555,6 +610,8 @@ fn run_stdin(
             masks: false,
             title: "standard input",
             jsonl: args.jsonl.as_deref(),
+            frame_offset: 0,
+            shard_filter: None,
         },
     )?;
     finish_run(&summary, eval.as_ref(), &dir);

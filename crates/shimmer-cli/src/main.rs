@@ -6,6 +6,7 @@
 //! algorithms meet.
 
 mod annotate;
+mod batch;
 mod compare;
 mod decompose;
 mod demo;
@@ -17,7 +18,9 @@ mod flow;
 mod flow_error;
 mod info;
 mod live;
+mod merge;
 mod report;
+mod shard;
 
 use std::process::ExitCode;
 
@@ -34,6 +37,8 @@ Examples:
   shimmer info street.mp4 --json                 the same for a video, as JSON
   shimmer evaluate --truth gt.txt --pred t.txt   scores of tracks against ground truth
   shimmer eval eval/heldout.toml --out h/        the pipeline on every case of a manifest
+  shimmer detect long.mp4 --shard 2/8 --out s/2  one shard of a long video (a cluster task)
+  shimmer merge s/* --out merged/                join the shards into one run
   shimmer annotate clip/ --out gt.txt            make ground truth in a browser
   shimmer flow clip/ --out run --color           optical flow (TV-L1) with colour pictures
   shimmer flow-error --truth gt.flo run/flow/000001.flo   endpoint and angular error
@@ -69,6 +74,12 @@ enum Command {
     /// Run the pipeline on every case of a manifest (tune and held-out splits) and score it.
     #[command(after_help = eval::EXAMPLES)]
     Eval(eval::Args),
+    /// Join the shards of a video (`detect --shard`) into one run, or of a batch into its table.
+    #[command(after_help = merge::EXAMPLES)]
+    Merge(merge::Args),
+    /// Run one shard of a manifest's cases (`--shard I/N`), each as `shimmer eval` runs it.
+    #[command(after_help = batch::EXAMPLES)]
+    Batch(batch::Args),
     /// Score predicted boxes or tracks against ground truth (paper scores, CLEAR-MOT, IDF1).
     #[command(after_help = evaluate::EXAMPLES)]
     Evaluate(evaluate::Args),
@@ -104,6 +115,8 @@ fn main() -> ExitCode {
         Command::Detect(args) => detect::run(&ctx, args),
         Command::Compare(args) => compare::run(&ctx, args),
         Command::Eval(args) => eval::run(&ctx, args),
+        Command::Merge(args) => merge::run(&ctx, args),
+        Command::Batch(args) => batch::run(&ctx, args),
         Command::Evaluate(args) => evaluate::run(&ctx, args),
         Command::Flow(args) => flow::run(&ctx, args),
         Command::FlowError(args) => flow_error::run(&ctx, args),

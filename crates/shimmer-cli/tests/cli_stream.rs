@@ -50,12 +50,24 @@ fn a_windowed_run_feeds_jsonl_and_its_files_agree() {
         .arg(&run)
         .arg("--jsonl")
         .arg(&feed)
+        .arg("--truth")
+        .arg(sim.join("gt.txt"))
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Scored over every field although no stage volume was kept (--no-report): the tiny
+    // scene's one object is found (F1 well above 0.5; measured 0.86 on this clip).
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["mot"]["num_frames"], 29);
+    assert!(
+        metrics["paper"]["rates"]["f1"].as_f64().unwrap() > 0.5,
+        "{}",
+        metrics["paper"]["rates"]
+    );
     let record = run_json(&run).unwrap();
-    assert_eq!(record["results"]["finished"], true);
-    assert_eq!(record["results"]["frames_done"], 30);
+    assert_eq!(record["finished"], true);
+    assert_eq!(record["frames_done"], 30);
     assert_eq!(record["parameters"]["stream"]["window"], 8);
 
     // One line per field (frames 1 … 29, each once and in order), then late lines.
@@ -129,8 +141,8 @@ fn growing_files_parse_at_every_look_and_ctrl_c_leaves_complete_files() {
             }
         }
         if let Some(r) = run_json(&run) {
-            assert_eq!(r["results"]["finished"], false, "finished while it is running");
-            let done = r["results"]["frames_done"].as_u64().unwrap();
+            assert_eq!(r["finished"], false, "finished while it is running");
+            let done = r["frames_done"].as_u64().unwrap();
             if done >= 20 {
                 done_when_stopped = Some(done);
                 break;
@@ -148,7 +160,7 @@ fn growing_files_parse_at_every_look_and_ctrl_c_leaves_complete_files() {
     assert!(err.contains("stopped by Ctrl+C"), "{err}");
     assert!(looks > 0);
     let r = run_json(&run).unwrap();
-    assert_eq!(r["results"]["finished"], false);
+    assert_eq!(r["finished"], false);
     let stopped = r["results"]["stopped_at_frame"].as_u64().unwrap();
     assert!(
         stopped >= done && stopped < 90,

@@ -1,6 +1,6 @@
 //! `shimmer eval`: the pipeline on every case of a manifest, scored, with a table per split.
 
-mod report;
+pub(crate) mod report;
 
 use shimmer_cli::eval::manifest;
 
@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use ndarray::Array2;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use shimmer::core::{FlowVolume, Image, NoProgress};
 use shimmer::io::mot::{track_rows, write_mot, MotFile, MotRow};
@@ -78,8 +78,8 @@ pub struct Args {
     pub only: Option<String>,
 }
 
-/// What one case measured.
-#[derive(Debug, Clone, Serialize)]
+/// What one case measured (its `metrics.json`; `shimmer merge` reads it back for a batch).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CaseResult {
     pub name: String,
     pub split: Split,
@@ -303,8 +303,21 @@ fn object_scores(
     Ok(s)
 }
 
-/// Runs one case and writes `cases/NAME/`.
-fn run_case(
+/// The cases' input folders (frames and masks), which an output folder must never be in.
+pub(crate) fn input_folders(cases: &[Case]) -> Vec<&Path> {
+    cases
+        .iter()
+        .flat_map(|c| match &c.source {
+            Source::Input { path, masks, .. } => vec![Some(path.as_path()), masks.as_deref()],
+            Source::Simulate(_) => vec![],
+        })
+        .flatten()
+        .filter(|p| p.is_dir())
+        .collect()
+}
+
+/// Runs one case and writes `cases/NAME/` (also for `shimmer batch`).
+pub(crate) fn run_case(
     ctx: &Context,
     case: &Case,
     pipeline: &Pipeline,
@@ -414,17 +427,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             return Err(bad_input(format!("{flag}: must be a number ≥ 0")));
         }
     }
-    // Never write into a case's input folders.
-    let inputs: Vec<&Path> = cases
-        .iter()
-        .flat_map(|c| match &c.source {
-            Source::Input { path, masks, .. } => vec![Some(path.as_path()), masks.as_deref()],
-            Source::Simulate(_) => vec![],
-        })
-        .flatten()
-        .filter(|p| p.is_dir())
-        .collect();
-    let dir = shimmer::io::prepare_out_dir(&args.out, &inputs)?;
+    let dir = shimmer::io::prepare_out_dir(&args.out, &input_folders(&cases))?;
     let cache = args
         .reuse_flow
         .then(|| args.flow_cache.clone().unwrap_or_else(|| dir.join("flow-cache")));

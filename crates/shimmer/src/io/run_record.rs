@@ -1,6 +1,10 @@
 //! The JSON run record (`run.json`) that every command that writes leaves in its output
-//! folder: what was run, with which parameters and versions, on which input, and how long
-//! each stage took.
+//! folder: what was run, with which parameters and versions, on which input, how long each
+//! stage took, which shard of a larger job it was, and whether it finished.
+//!
+//! `finished` is written last: a run sets it in its final, atomic write of `run.json`
+//! ([`RunRecord::finish`]), after every other output, so a folder whose record says finished
+//! holds the run's complete outputs. A record read from an older run has `finished = false`.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -68,6 +72,41 @@ pub struct StageTime {
     pub seconds: f64,
 }
 
+/// What a shard is made of: frames of one input (`shimmer detect --shard`) or cases of a
+/// manifest (`shimmer batch --shard`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShardUnit {
+    /// Frames of one video or folder.
+    Frames,
+    /// Cases of a manifest.
+    Cases,
+}
+
+/// Which share of a larger job a run was (frames 0-based, ranges `[start, end)`; see
+/// `shimmer::pipeline::shard`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardRecord {
+    /// What was shared out.
+    pub unit: ShardUnit,
+    /// `I`, 0-based.
+    pub index: usize,
+    /// `N`.
+    pub count: usize,
+    /// Frames (or cases) of the whole job.
+    pub total: usize,
+    /// Frames read beyond the owned ones on each side (0 for cases).
+    pub overlap: usize,
+    /// The frames (or cases) this run owns, `[start, end)`.
+    pub own: [usize; 2],
+    /// The frames it read, `[start, end)` (for cases, the owned ones).
+    pub read: [usize; 2],
+    /// What the shards of one job share besides the input and the parameters: how the input
+    /// was read (crop, scale) for frames, the manifest's fingerprint for cases.
+    #[serde(default)]
+    pub options: serde_json::Value,
+}
+
 /// The run record written as `run.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
@@ -88,6 +127,17 @@ pub struct RunRecord {
     /// Free-form results worth keeping (counts, flagged frames, scores).
     #[serde(default)]
     pub results: serde_json::Map<String, serde_json::Value>,
+    /// The share of a larger job this run was, if it was one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<ShardRecord>,
+    /// Whether the run finished: set by [`RunRecord::finish`], in the last write of the run
+    /// (module docs).
+    #[serde(default)]
+    pub finished: bool,
+    /// Frames processed (set by [`RunRecord::finish`]; `None` while running or when the
+    /// command does not count frames).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames_done: Option<usize>,
 }
 
 impl RunRecord {
@@ -107,6 +157,9 @@ impl RunRecord {
                 .as_secs_f64(),
             total_seconds: 0.0,
             results: serde_json::Map::new(),
+            shard: None,
+            finished: false,
+            frames_done: None,
         }
     }
 
@@ -131,6 +184,28 @@ impl RunRecord {
         let mut text = serde_json::to_string_pretty(self).expect("a run record is plain data");
         text.push('\n');
         write_bytes_atomic(path, text.as_bytes())
+    }
+
+    /// The run's last write: marks the record finished, with `frames_done` frames processed,
+    /// and writes it as [`RunRecord::write`] does. Call it after every other output is written.
+    pub fn finish(&mut self, path: &Path, frames_done: Option<usize>) -> Result<()> {
+        self.finished = true;
+        self.frames_done = frames_done;
+        self.write(path)
+    }
+
+    /// Whether this (existing) record is a finished run of the same work as `planned`: the
+    /// same inputs (files, sizes and SHA-256; the paths they were named by may differ), the
+    /// same parameters and the same shard. A shard that finds such a record in its output
+    /// folder skips its work.
+    pub fn finished_same_work(&self, planned: &RunRecord) -> bool {
+        let same_inputs = self.inputs.len() == planned.inputs.len()
+            && self
+                .inputs
+                .iter()
+                .zip(&planned.inputs)
+                .all(|(a, b)| (a.files, a.bytes, &a.sha256) == (b.files, b.bytes, &b.sha256));
+        self.finished && same_inputs && self.parameters == planned.parameters && self.shard == planned.shard
     }
 
     /// Reads a record written by [`RunRecord::write`].
@@ -165,5 +240,59 @@ mod tests {
         let p = dir.path().join("run.json");
         r.write(&p).unwrap();
         assert_eq!(RunRecord::read(&p).unwrap(), r);
+        assert!(!r.finished);
+    }
+
+    #[test]
+    fn a_finished_record_of_the_same_work_is_recognised() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("a.png");
+        std::fs::write(&a, b"abc").unwrap();
+        let fp = InputFingerprint::of_files(dir.path(), std::slice::from_ref(&a)).unwrap();
+        let shard = ShardRecord {
+            unit: ShardUnit::Frames,
+            index: 1,
+            count: 4,
+            total: 100,
+            overlap: 8,
+            own: [25, 50],
+            read: [17, 58],
+            options: serde_json::json!({"scale": 0.5}),
+        };
+        let mut planned = RunRecord::start(serde_json::json!({"k": 5}));
+        planned.inputs.push(fp.clone());
+        planned.shard = Some(shard.clone());
+        let p = dir.path().join("run.json");
+        // Written but not finished (a killed run): not the same work done.
+        let mut done = planned.clone();
+        done.write(&p).unwrap();
+        assert!(!RunRecord::read(&p).unwrap().finished_same_work(&planned));
+        done.finish(&p, Some(41)).unwrap();
+        let read = RunRecord::read(&p).unwrap();
+        assert_eq!((read.finished, read.frames_done), (true, Some(41)));
+        assert!(read.finished_same_work(&planned));
+        // The same files named by another path are the same input.
+        let mut moved = planned.clone();
+        moved.inputs[0].path = PathBuf::from("elsewhere");
+        assert!(read.finished_same_work(&moved));
+        // Other parameters, another shard, other content: not the same work.
+        let mut other = planned.clone();
+        other.parameters = serde_json::json!({"k": 6});
+        assert!(!read.finished_same_work(&other));
+        let mut other = planned.clone();
+        other.shard.as_mut().unwrap().index = 2;
+        assert!(!read.finished_same_work(&other));
+        let mut other = planned.clone();
+        other.shard.as_mut().unwrap().options = serde_json::json!({"scale": 1.0});
+        assert!(!read.finished_same_work(&other));
+        let mut other = planned.clone();
+        other.inputs[0].sha256.replace_range(0..1, "x");
+        assert!(!read.finished_same_work(&other));
+        // A record of an older run (no `finished`, no `shard`) reads as unfinished.
+        let old = r#"{"command_line":[],"parameters":{},"versions":{},"inputs":[],"stages":[],
+            "started_unix":0.0,"total_seconds":1.0}"#;
+        std::fs::write(&p, old).unwrap();
+        let r = RunRecord::read(&p).unwrap();
+        assert!(!r.finished && r.shard.is_none() && r.frames_done.is_none());
     }
 }

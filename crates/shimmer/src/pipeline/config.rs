@@ -67,8 +67,7 @@ impl DecomposeConfig {
             (TransformChoice::Curvelet3d, None) => {
                 let shortest = t.min(h).min(w).max(1);
                 let default = (shortest.ilog2() as usize).saturating_sub(2).max(3);
-                // n scales need 3·2^(n − 1) samples on every axis.
-                let fits = |n: usize| shortest >= 3 << (n - 1);
+                let fits = |n: usize| curvelet3d_fits(shortest, n);
                 let mut p = self.curvelet3d.clone();
                 if fits(default) {
                     p.nbscales = Some(default);
@@ -95,6 +94,12 @@ impl DecomposeConfig {
             TransformChoice::Curvelet3d => Some(TransformKind::Curvelet3d(self.curvelet3d.clone())),
         }
     }
+}
+
+/// Whether 3-D curvelets of `n ≥ 1` scales fit a volume whose shortest axis has `shortest`
+/// samples: `n` scales need `3·2^(n − 1)` samples on every axis.
+pub(crate) fn curvelet3d_fits(shortest: usize, n: usize) -> bool {
+    n >= 1 && n < usize::BITS as usize - 2 && shortest >= 3 << (n - 1)
 }
 
 /// Every parameter of the pipeline, one section per stage. `Default` is the paper's pipeline:

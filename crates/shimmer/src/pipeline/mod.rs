@@ -1,6 +1,7 @@
 //! The whole pipeline behind one configuration struct (issue 7): flow, camera model, outlier
 //! frames, decomposition, detection and tracking, as the command line, the streaming mode and
-//! a later Python package all run it.
+//! a later Python package all run it; and the shards of a long video on a cluster
+//! ([`shard`]: which frames each task runs) with the join of their tracks ([`merge`]).
 //!
 //! ```no_run
 //! use shimmer::pipeline::{Pipeline, PipelineConfig};
@@ -12,12 +13,16 @@
 
 mod config;
 mod masks;
+pub mod merge;
 mod output;
 mod run;
+pub mod shard;
 mod stream;
 
 pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
 pub use masks::track_masks;
+pub use merge::{agreement, merge_shards, merge_tracks, Agreement, MergeParams, Merged, ShardTracks};
 pub use output::{PipelineOutput, StageVolumes};
 pub use run::{Error, Gathered, Pipeline, MIN_FRAMES};
+pub use shard::{offset_detections, offset_tracks, shard_config, shard_range, share_range, ShardRange, ShardSpec};
 pub use stream::{Collect, FieldResult, FieldStages, Join, Stream, StreamParams, StreamUpdate};

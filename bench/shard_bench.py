@@ -10,7 +10,8 @@ Runs, with the release `shimmer` binary:
      seams), timed;
   3. figures: the overhead of the shards (their summed wall time over the single run's, minus 1,
      and the frames they read over the video's), the merge's time, and the speed-up to expect on
-     n nodes, S(n) = T1 / (T1·(1/n + 2K/T) + s), with T1 the single run's CPU time and s the
+     n nodes, S(n) = T1 / (T1·(1/n + (2K + W + 1)/T) + s) (W: the stream's window, 0 without),
+     with T1 the single run's CPU time and s the
      measured serial part (the merge's CPU time plus each shard's fixed cost, fitted over every
      shard of every K as the intercept of shard CPU time against frames read, 0 when negative),
      for the clip's T and for a 10-minute clip at 30 fps (T = 18,000). CPU seconds are used for
@@ -89,6 +90,7 @@ def main():
     single = out / "single"
     t1, mem1, cpu1 = measured([exe, "detect", args.clip, *read, "--out", single, "--no-report", "--quiet"])
     total = json.loads((single / "run.json").read_text())["frames_done"]
+    window = json.loads((single / "run.json").read_text())["parameters"]["stream"]["window"]
     print(f"single process: {t1:.1f} s wall, {cpu1:.1f} s CPU, {mem1:.0f} MiB peak, {total} frames")
 
     rows = []
@@ -156,7 +158,11 @@ def main():
         r["serial_cpu_s"] = serial
         for frames in (total, 18000):
             t1_cpu = cpu1 / total * frames  # the single run's work grows with the frames
-            s_n = {str(m): t1_cpu / (t1_cpu * (1.0 / m + 2.0 * k / frames) + serial) for m in (2, 4, 8, 16, 32)}
+            # Frames a shard reads beyond its own: 2K, plus, on a streamed pipeline's window grid,
+            # on average W + 1 (its start moves back to a window start before own − K − O/2,
+            # its end on to the end of the window whose final fields reach own + K).
+            extra = 2.0 * k + (window + 1 if window else 0)
+            s_n = {str(m): t1_cpu / (t1_cpu * (1.0 / m + extra / frames) + serial) for m in (2, 4, 8, 16, 32)}
             r[f"speedup_T{frames}"] = s_n
             print(f"K={k:3}, T={frames}: speed-up on n nodes " + ", ".join(f"{m}: {v:.2f}" for m, v in s_n.items()))
     if args.json:

@@ -63,10 +63,10 @@ stop_cluster() {
 trap stop_cluster EXIT
 mkdir -p "$tmp"/{log,state,spool,munge,run}
 # The pipeline with its stages local in time: no decomposition, no outlier test (κ so large that
-# nothing is flagged). The default pipeline has two whole-clip stages (the outlier z-score over
-# every field; the decomposition's normalisation by the volume's range and its 3-D transform,
-# periodic in time), so its shards differ from a single run by a few pixels by design
-# (docs/cluster.md); with local stages every owned frame of a shard is computed from the same
+# nothing is flagged), to keep this test of the cluster's mechanics short. (The default pipeline's
+# shards equal a single run too once their reads lie on the stream's window grid, which the
+# library's tests and bench/shard_bench.py check, docs/cluster.md; on this 75-frame clip each
+# shard would read nearly every frame.) Every owned frame of a shard is computed from the same
 # frames as in the single run, and the merged run must be the single run exactly.
 printf '[outliers]\nkappa = 1e9\n[decompose]\ntransform = "none"\n' >"$tmp/local.toml"
 read_opts=(--scale 0.5 --config "$tmp/local.toml")

@@ -262,7 +262,7 @@ pub struct Outputs<'a> {
     /// the whole input; 0 otherwise).
     pub frame_offset: usize,
     /// A shard's motion check, deferred by its pipeline (`crate::shard::defer_motion_check`).
-    pub shard_filter: Option<&'a shimmer::track::FilterParams>,
+    pub shard_filter: Option<(&'a shimmer::track::FilterParams, &'a shimmer::track::TrackerParams)>,
     /// The JSON-lines feed (`-`: standard output).
     pub jsonl: Option<&'a Path>,
 }
@@ -397,9 +397,9 @@ pub fn detect_frames(
         });
     }
     let mut out = gathered.output(timings);
-    if let Some(filter) = outputs.shard_filter {
+    if let Some((filter, tracker)) = outputs.shard_filter {
         record.time("shard_filter", || {
-            crate::shard::defer_motion_check(dir, &mut out, filter, outputs.frame_offset)
+            crate::shard::defer_motion_check(dir, &mut out, filter, tracker, outputs.frame_offset)
         })?;
     }
     let eval = record.time("write", || write_results(dir, &out, false, truth, outputs.frame_offset))?;
@@ -556,7 +556,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             masks: args.masks,
             title: &title,
             frame_offset: shard.as_ref().map_or(0, |s| s.range.offset()),
-            shard_filter: shard.as_ref().map(|s| &s.config.filter),
+            shard_filter: shard.as_ref().map(|s| (&s.config.filter, &s.config.track)),
             jsonl: args.jsonl.as_deref(),
         },
     )?;

@@ -215,7 +215,7 @@ fn merge_frames(ctx: &Context, runs: &[ShardRun], dir: &Path, args: &Args) -> an
         confirm_hits: cfg.track.min_hits,
     };
     let t = Instant::now();
-    let merged = merge_shards(&shards, &params, &cfg.filter)?;
+    let merged = merge_shards(&shards, &params, &cfg.filter, &cfg.track)?;
     let merge_seconds = t.elapsed().as_secs_f64();
     let total = shards[0].range.total;
 

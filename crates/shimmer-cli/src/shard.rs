@@ -43,13 +43,15 @@ impl DetectShard {
         cfg: &PipelineConfig,
     ) -> anyhow::Result<DetectShard> {
         let whole = read.open(input)?;
-        let range = shard_range(whole.len(), spec, overlap).map_err(|e| {
-            bad_input(format!(
-                "{}: {} frame(s), --shard {spec}: {e}",
-                input.display(),
-                whole.len()
-            ))
-        })?;
+        let range = shard_range(whole.len(), spec, overlap)
+            .map_err(|e| {
+                bad_input(format!(
+                    "{}: {} frame(s), --shard {spec}: {e}",
+                    input.display(),
+                    whole.len()
+                ))
+            })?
+            .on_window_grid(&cfg.stream);
         let read = ReadOptions {
             frames: FrameRange {
                 start: range.read.start,
@@ -58,10 +60,13 @@ impl DetectShard {
             ..read.read_options()
         };
         let (h, w) = whole.dim();
+        // The decomposition's shape is a window's: the whole input's first window against the
+        // shard's (one window when the shard is shorter than W).
+        let window = |fields: usize| cfg.stream.window_for(Some(fields)).unwrap_or(fields);
         let (config, same_transform) = shard_config(
             cfg,
-            (whole.len().saturating_sub(1), h, w),
-            (range.read.len().saturating_sub(1), h, w),
+            (window(whole.len().saturating_sub(1)), h, w),
+            (window(range.read.len().saturating_sub(1)), h, w),
         );
         Ok(DetectShard {
             range,
@@ -168,13 +173,17 @@ pub fn defer_motion_check(
     dir: &Path,
     out: &mut PipelineOutput,
     filter: &FilterParams,
+    tracker: &shimmer::track::TrackerParams,
     frame_offset: usize,
 ) -> anyhow::Result<()> {
     let all = shimmer::pipeline::offset_tracks(&out.tracks, frame_offset);
     let mut text = serde_json::to_string(&all)?;
     text.push('\n');
     write_bytes_atomic(&dir.join(UNFILTERED), text.as_bytes())?;
-    out.tracks = shimmer::track::motion_check(std::mem::take(&mut out.tracks), filter)?;
+    // Decided as a stream of the shard's frames decides it (its tracker's last step is its
+    // last field).
+    let last_frame = out.thresholds.len().saturating_sub(1);
+    out.tracks = shimmer::track::replay_online(std::mem::take(&mut out.tracks), filter, tracker, last_frame)?;
     Ok(())
 }
 

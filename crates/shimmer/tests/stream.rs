@@ -159,3 +159,82 @@ fn bad_streams_are_refused() {
     let e = s.finish().err().unwrap().to_string();
     assert!(e.contains("1 frame(s) given, but the pipeline needs at least 3"), "{e}");
 }
+
+/// Per field of a stream fed `flow`'s fields `range` (frames of the whole video): its cartoon
+/// and its detections, keyed by the whole video's frame.
+type FieldsByFrame =
+    std::collections::BTreeMap<usize, (ndarray::Array2<shimmer::core::Complex>, Vec<shimmer::core::Detection>)>;
+
+fn stream_fields(p: &Pipeline, flow: &FlowVolume, range: std::ops::Range<usize>) -> FieldsByFrame {
+    let part = FlowVolume::from_complex(flow.as_complex().slice(ndarray::s![range.clone(), .., ..]).to_owned());
+    let mut s = p.stream(range.start, Collect { stages: true }).unwrap();
+    let mut updates = vec![s.push_fields(part).unwrap()];
+    updates.push(s.finish().unwrap().0);
+    let mut out = FieldsByFrame::new();
+    for u in updates {
+        for st in u.stages {
+            out.entry(st.frame).or_default().0 = st.parts.unwrap().0;
+        }
+        for f in u.fields {
+            out.entry(f.frame).or_default().1 = f.detections;
+        }
+    }
+    out
+}
+
+#[test]
+fn shards_on_the_window_grid_decompose_as_the_single_run() {
+    use shimmer::pipeline::{shard_range, ShardSpec};
+    let mut scene = preset("courtyard1").unwrap();
+    (scene.width, scene.height, scene.frames, scene.seed) = (64, 64, 64, 7);
+    let sim = render_scene(&scene, &NoProgress).unwrap();
+    let (flow, _) = Pipeline::new(PipelineConfig::default())
+        .unwrap()
+        .flow(&sim.frames, &NoProgress)
+        .unwrap();
+    let fields = flow.len();
+    for join in [Join::Centre, Join::Crossfade] {
+        // Windows of 12 fields, stepping by 8: 63 fields give windows at 0, 8, …, 48 and a
+        // last one at 51; the number of curvelet scales is the default's for 12 fields.
+        let mut cfg = PipelineConfig::default();
+        cfg.stream.window = 12;
+        cfg.stream.overlap = 4;
+        cfg.stream.join = join;
+        let p = Pipeline::new(cfg.clone()).unwrap();
+        let single = stream_fields(&p, &flow, 0..fields);
+        assert_eq!(single.len(), fields);
+        let k = 6;
+        let mut unaligned_differs = false;
+        for i in 0..4 {
+            let plain = shard_range(sim.frames.len(), ShardSpec::new(i, 4).unwrap(), k).unwrap();
+            let r = plain.clone().on_window_grid(&cfg.stream);
+            assert!(
+                r.read.start <= plain.read.start && r.read.end >= plain.read.end,
+                "{r:?}"
+            );
+            assert!(r.read.start.is_multiple_of(8), "{r:?}");
+            // The shard's fields are those between its frames (the last frame has none).
+            let shard = stream_fields(&p, &flow, r.read.start..r.read.end - 1);
+            // From K frames before its own to K after, every field is the single run's, bit
+            // for bit: same windows of the same fields, so no tolerance.
+            let same = r.own.start.saturating_sub(k)..(r.own.end + k).min(fields);
+            for f in same.clone() {
+                assert_eq!(shard[&f].0, single[&f].0, "{join:?} shard {i}: cartoon of field {f}");
+            }
+            // Detections too, on the frames it owns: the threshold's past window (5 fields;
+            // no look-ahead: `integrate` is 1) lies inside the K = 6 frames before them.
+            for f in r.own.start..r.own.end.min(fields) {
+                assert_eq!(shard[&f].1, single[&f].1, "{join:?} shard {i}: detections of field {f}");
+            }
+            // Off the grid, a shard's windows are other windows: its cartoon differs.
+            if plain.read != r.read {
+                let off = stream_fields(&p, &flow, plain.read.start..plain.read.end - 1);
+                unaligned_differs |= same.clone().any(|f| off.get(&f).map(|x| &x.0) != Some(&single[&f].0));
+            }
+        }
+        assert!(
+            unaligned_differs,
+            "{join:?}: the grid made no difference, so the test shows nothing"
+        );
+    }
+}

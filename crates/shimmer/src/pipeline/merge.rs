@@ -22,9 +22,11 @@
 //!    and box, so that identifiers are consistent over the whole video and, where the tracks
 //!    are the same, equal to the single-process ones;
 //! 5. ([`merge_shards`]) runs the motion check ([`crate::track::filter`]) on the joined
-//!    tracks: it decides over a track's whole life, which no shard sees when the track crosses
-//!    a seam, so shards defer it (they report every confirmed track of the tracker) and the
-//!    merge decides as a single run does, on the same evidence.
+//!    tracks: it decides on a track's evidence up to a point of its life or over all of it,
+//!    which no shard sees when the track crosses a seam, so shards defer it (they report every
+//!    confirmed track of the tracker) and the merge decides as a streamed single run does, on
+//!    the same evidence and at the same steps ([`crate::track::replay_online`]), and numbers
+//!    the kept tracks in the order that run keeps them.
 //!
 //! A shard's detections need no association: the merged run takes each frame's detections
 //! from the shard that owns it ([`super::ShardRange::owns`]).
@@ -400,8 +402,9 @@ pub fn merge_tracks(shards: &[ShardTracks], params: &MergeParams) -> Result<Merg
 
 /// [`merge_tracks`] on the shards' unfiltered tracks (every confirmed track of each shard's
 /// tracker, with the evidence the motion check decides on), then the motion check `filter`
-/// on the joined tracks, which keeps the tracks a single run keeps and numbers them from 1 in
-/// the merged order (module docs, step 5).
+/// on the joined tracks as a streamed single run decides it ([`crate::track::replay_online`]
+/// with the shards' `tracker` parameters), which keeps the tracks a single run keeps and
+/// numbers them from 1 in the order it keeps them (module docs, step 5).
 ///
 /// # Errors
 /// As [`merge_tracks`]; [`Error::Filter`] when the motion check cannot decide.
@@ -409,10 +412,13 @@ pub fn merge_shards(
     shards: &[ShardTracks],
     params: &MergeParams,
     filter: &crate::track::FilterParams,
+    tracker: &crate::track::TrackerParams,
 ) -> Result<Merged, Error> {
     let mut merged = merge_tracks(shards, params)?;
-    merged.tracks =
-        crate::track::motion_check(merged.tracks, filter).map_err(|e| Error::Filter { reason: e.to_string() })?;
+    // The tracker's last step is the video's last field, at its last frame but one.
+    let last_frame = shards.first().map_or(0, |s| s.range.total.saturating_sub(2));
+    merged.tracks = crate::track::replay_online(merged.tracks, filter, tracker, last_frame)
+        .map_err(|e| Error::Filter { reason: e.to_string() })?;
     Ok(merged)
 }
 

@@ -13,6 +13,15 @@
 //!   `min_hits`, the decomposition's temporal support); those after it let a track that crosses
 //!   the seam be confirmed and associated, and give the last owned frame its flow field (which
 //!   needs the next frame), so `K ≥ 1` whenever there is more than one shard.
+//! - **Windows.** A streamed pipeline ([`super::stream`]) decomposes windows of `W` fields
+//!   starting at fields `j · (W − O)` of the video; a shard read from any other frame would cut
+//!   its windows elsewhere, and its cartoon (normalised per window, periodic in time) would
+//!   differ everywhere from a single run's. [`ShardRange::on_window_grid`] therefore moves the
+//!   read range's start back onto that grid, far enough that the frames from `own.start − K`
+//!   on come from the same windows as in a single run (the first `O/2` fields of a window,
+//!   `O` with a cross-fade, are the previous window's there), and its end forward to the end
+//!   of the first window whose final fields reach `own.end + K`. A shard then reads up to
+//!   `W − O + O/2` more frames at its start and `W − O` at its end than `K` alone asks for.
 //! - A shard's outputs are numbered in the whole video's frames: its pipeline runs on frames
 //!   `0 .. read.len()` and [`ShardRange::offset`] (`read.start`) is added back
 //!   ([`offset_tracks`], [`offset_detections`]).
@@ -22,7 +31,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use super::{PipelineConfig, TransformChoice};
+use super::{Join, PipelineConfig, StreamParams, TransformChoice};
 use crate::core::{Detection, Track};
 
 /// The default overlap `K` (`shimmer detect --shard-overlap`): frames a shard reads beyond its
@@ -165,6 +174,46 @@ impl ShardRange {
     pub fn overlap_frames(&self) -> usize {
         self.read.len() - self.own.len()
     }
+
+    /// This range with its reads widened onto the window grid of a stream `stream` run over
+    /// the whole input (module docs, "Windows"), so that every frame from `own.start − K` to
+    /// `own.end + K` is decomposed in the same window, with the same fields, as in a single run.
+    /// Unchanged for one shard, for a whole-clip stream (`window = 0`) and for an input of
+    /// one window or less, where a single run has no grid to share.
+    pub fn on_window_grid(mut self, stream: &StreamParams) -> ShardRange {
+        let (w, o) = (stream.window, stream.overlap);
+        let fields = self.total.saturating_sub(1);
+        if self.spec.count == 1 || w == 0 || fields <= w || o >= w {
+            return self;
+        }
+        let step = w - o;
+        // A window's first `head` fields come from the window before it in a single run, and
+        // its last `tail` from the window after it.
+        let (head, tail) = match stream.join {
+            Join::Centre => (o / 2, o - o / 2),
+            Join::Crossfade => (o, o),
+        };
+        let from = self.own.start.saturating_sub(self.overlap);
+        let start = if from == 0 {
+            0
+        } else {
+            from.saturating_sub(head) / step * step
+        };
+        let to = self.own.end + self.overlap;
+        // Windows `start + j·step` for j = 0..=J, J the least whose final fields reach `to`.
+        let reach = (start + w).saturating_sub(tail);
+        let j = to.saturating_sub(reach).div_ceil(step);
+        let end = (start + j * step + w + 1).min(self.total);
+        // Reading to the input's end, the shard also runs a single run's last window (its last
+        // `W` fields), which needs the last whole window of the grid inside the shard.
+        let start = if end == self.total {
+            start.min((fields - w) / step * step)
+        } else {
+            start
+        };
+        self.read = start..end;
+        self
+    }
 }
 
 /// The `index`-th of `count` shards of a `total`-frame input with `overlap` frames read beyond
@@ -213,9 +262,11 @@ fn share(total: usize, spec: ShardSpec, overlap: usize) -> Result<ShardRange, Er
 }
 
 /// The configuration a shard runs with: `cfg` with the decomposition's automatic choice
-/// resolved for the whole input's flow volume `whole = (T − 1, H, W)` instead of the shard's
-/// `shard = (read.len() − 1, H, W)`, so that every shard decomposes in the same frame as a
-/// single-process run. Today that choice is the 3-D curvelets' number of scales when
+/// resolved for the volume a single run decomposes, `whole` (a window of the whole input:
+/// `(min(W, T − 1), H, W)`, or `T − 1` fields without windows), instead of the shard's
+/// `shard` (`(min(W, read.len() − 1), H, W)`), so that every shard decomposes in the same
+/// frame as a single-process run. With windows a shard of a window or more decomposes
+/// windows of the single run's shape anyway. Today that choice is the 3-D curvelets' number of scales when
 /// `curvelet3d.nbscales` is not set ([`super::DecomposeConfig::kind_for`]: it grows with the
 /// shortest axis, time included); it is pinned to the whole input's value when that many
 /// scales fit the shard (`3·2^(n−1)` samples on every axis), and otherwise left to the shard's
@@ -306,6 +357,49 @@ mod tests {
                 assert!(sizes.iter().max().unwrap() - sizes.iter().min().unwrap() <= 1);
             }
         }
+    }
+
+    #[test]
+    fn reads_move_onto_the_window_grid() {
+        // W = 64, O = 16: windows start every 48 fields; a window's first and last 8 fields
+        // are its neighbours' in a single run (centre join).
+        let stream = StreamParams::default();
+        let r: Vec<ShardRange> = (0..4)
+            .map(|i| shard_range(297, spec(i, 4), 16).unwrap().on_window_grid(&stream))
+            .collect();
+        let read: Vec<_> = r.iter().map(|s| s.read.clone()).collect();
+        // Shard 1: K before its own is frame 58; minus 8 is 50, on the grid 48. The window at
+        // 48 + 2·48 = 144 is the first whose final fields (to 144 + 56) reach 148 + 16, and it
+        // ends at field 208, frame 209. The last shard runs the single run's last window
+        // (fields 232..296), so it starts at the grid's last whole window, 192.
+        assert_eq!(read, vec![0..113, 48..209, 96..257, 192..297]);
+        assert_eq!(r[1].own, 74..148, "owned frames do not move");
+        // With a cross-fade a window's first and last 16 fields are shared.
+        let fade = StreamParams {
+            join: Join::Crossfade,
+            ..StreamParams::default()
+        };
+        assert_eq!(
+            shard_range(297, spec(1, 4), 16).unwrap().on_window_grid(&fade).read,
+            0..209
+        );
+        // Nothing to align: one shard, a whole-clip stream, an input of one window.
+        let whole = StreamParams {
+            window: 0,
+            ..StreamParams::default()
+        };
+        assert_eq!(
+            shard_range(297, spec(1, 4), 16).unwrap().on_window_grid(&whole).read,
+            58..164
+        );
+        assert_eq!(
+            shard_range(297, spec(0, 1), 16).unwrap().on_window_grid(&stream).read,
+            0..297
+        );
+        assert_eq!(
+            shard_range(60, spec(1, 2), 4).unwrap().on_window_grid(&stream).read,
+            26..60
+        );
     }
 
     #[test]

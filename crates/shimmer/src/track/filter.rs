@@ -218,6 +218,77 @@ pub fn motion_check(tracks: Vec<Track>, params: &FilterParams) -> Result<Vec<Tra
     Ok(kept)
 }
 
+/// The decisions of an [`OnlineFilter`] replayed over a tracker's finished tracks, for a run
+/// that tracked without the check and decides afterwards (the shards of one video, joined:
+/// [`crate::pipeline::merge_shards`]). `tracks` are every confirmed track of a [`super::Tracker`]
+/// with `tracker`'s parameters, as it ends them (in any order), over frames up to
+/// `last_frame`, the frame of the tracker's last step. Returns the tracks the online filter
+/// keeps, numbered from 1 in the order it keeps them, which gives the identifiers of a stream
+/// run over the same frames.
+///
+/// The order is rebuilt from the tracker's rules: a track is confirmed at its
+/// `min_hits`-th match and followed until `max_misses` frames after its last match (or the
+/// last step); while followed it is checked after every step on its matches so far, and kept
+/// at the first that passes with [`FilterParams::accept_travel`]; otherwise it is decided on
+/// its whole life when it ends. Within one step, followed tracks are kept before ended ones and
+/// in the order they were born (ties: the order given); tracks still followed at the last step
+/// end together, in the order of confirmation.
+///
+/// # Errors
+/// As [`motion_check`].
+pub fn replay_online(
+    tracks: Vec<Track>,
+    params: &FilterParams,
+    tracker: &super::TrackerParams,
+    last_frame: usize,
+) -> Result<Vec<Track>, Error> {
+    params.validate()?;
+    /// When the online filter keeps a track: (step, ended, confirmation when ended together,
+    /// birth, order given).
+    type KeptAt = (usize, bool, usize, usize, usize);
+    let mut kept: Vec<(KeptAt, Track)> = Vec::new();
+    for (n, t) in tracks.into_iter().enumerate() {
+        let matched: Vec<&TrackState> = t.states.iter().filter(|s| s.matched).collect();
+        let (Some(first), Some(last)) = (t.states.first(), matched.last()) else {
+            continue;
+        };
+        let confirm_at = tracker.min_hits.max(1).min(matched.len()) - 1;
+        let confirmed = matched[confirm_at].frame;
+        let end = last.frame + tracker.max_misses + 1;
+        let (end_step, together) = if end > last_frame {
+            (usize::MAX, confirmed)
+        } else {
+            (end, 0)
+        };
+        let mut decided = None;
+        if !params.motion_check {
+            decided = Some((confirmed, false, 0));
+        } else if params.accept_travel.is_finite() {
+            let mut e = MotionEvidence::default();
+            let mut prev = None;
+            for (k, st) in matched.iter().enumerate() {
+                e.add(t.id, st, &mut prev)?;
+                if k >= confirm_at && e.apart() >= params.accept_travel && e.passes(params) {
+                    decided = Some((st.frame, false, 0));
+                    break;
+                }
+            }
+        }
+        if decided.is_none() && MotionEvidence::of(&t)?.passes(params) {
+            decided = Some((end_step, true, together));
+        }
+        if let Some((step, ended, together)) = decided {
+            kept.push(((step, ended, together, first.frame, n), t));
+        }
+    }
+    kept.sort_by_key(|(k, _)| *k);
+    Ok(kept
+        .into_iter()
+        .zip(1..)
+        .map(|((_, t), id)| Track { id, ..t })
+        .collect())
+}
+
 /// The motion check decided online, for a stream (issue 15): fed the tracker's tracks after
 /// every step, it keeps a track as soon as its evidence so far passes with
 /// [`FilterParams::accept_travel`], and decides the others when they end, on their whole life
@@ -415,6 +486,71 @@ mod tests {
             ..FilterParams::default()
         };
         assert_eq!(motion_check(tracks, &off).unwrap().len(), 3);
+    }
+
+    #[test]
+    fn replayed_decisions_are_the_online_filters() {
+        use crate::track::Tracker;
+        // Objects that appear and vanish at various frames (some while others are followed,
+        // some at the end), static patches with turbulent flow, and clutter, over 60 frames:
+        // the online filter fed step by step and the replay over the finished tracks must keep
+        // the same tracks with the same identifiers and states, exactly (same arithmetic).
+        for seed in 1..6u64 {
+            let mut rng = Lcg(seed);
+            let mut dets: Vec<Vec<Detection>> = vec![Vec::new(); 60];
+            for o in 0..8 {
+                let start = (rng.next().abs() * 50.0) as usize;
+                let len = 4 + (rng.next().abs() * 40.0) as usize;
+                let (vx, vy) = (2.0 * rng.next(), 2.0 * rng.next());
+                let moving = o % 3 != 2;
+                let (x0, y0) = (40.0 + 60.0 * o as f64, 100.0 + 50.0 * rng.next());
+                for (k, at) in dets.iter_mut().enumerate().take(start + len).skip(start) {
+                    if rng.next() > 0.85 {
+                        continue; // missed now and then: coasting, and tracks that end
+                    }
+                    let g = (k - start) as f64;
+                    let (x, y) = if moving { (x0 + vx * g, y0 + vy * g) } else { (x0, y0) };
+                    let flow = if moving {
+                        (vx + 0.3 * rng.next(), vy)
+                    } else {
+                        (1.5 * rng.next(), 0.0)
+                    };
+                    at.push(det(k, x + 0.5 * rng.next(), y + 0.5 * rng.next(), flow, (0.0, 0.0)));
+                }
+            }
+            for coasting in [false, true] {
+                let tp = TrackerParams {
+                    report_coasting: coasting,
+                    ..TrackerParams::default()
+                };
+                let params = FilterParams::default();
+                let (mut online, mut plain) = (Tracker::new(tp.clone()).unwrap(), Tracker::new(tp.clone()).unwrap());
+                let mut filter = OnlineFilter::new(params.clone(), coasting).unwrap();
+                let mut got: std::collections::BTreeMap<u64, Vec<TrackState>> = Default::default();
+                let mut all = Vec::new();
+                for (k, d) in dets.iter().enumerate() {
+                    online.step(k, d, None).unwrap();
+                    let ended = online.take_ended();
+                    for (id, st) in filter.update(online.confirmed(), ended).unwrap() {
+                        got.entry(id).or_default().push(st);
+                    }
+                    plain.step(k, d, None).unwrap();
+                    all.extend(plain.take_ended());
+                }
+                for (id, st) in filter.update(std::iter::empty(), online.finish()).unwrap() {
+                    got.entry(id).or_default().push(st);
+                }
+                all.extend(plain.finish());
+                all.reverse(); // the order given must not matter
+                let replayed = replay_online(all, &params, &tp, 59).unwrap();
+                let ids: Vec<u64> = replayed.iter().map(|t| t.id).collect();
+                assert_eq!(ids, got.keys().copied().collect::<Vec<_>>(), "seed {seed}");
+                assert!(!got.is_empty(), "seed {seed}: something is kept");
+                for t in &replayed {
+                    assert_eq!(t.states, got[&t.id], "seed {seed}, coasting {coasting}, track {}", t.id);
+                }
+            }
+        }
     }
 
     #[test]

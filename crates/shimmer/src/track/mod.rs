@@ -37,7 +37,7 @@ mod tracker;
 use serde::{Deserialize, Serialize};
 
 pub use assign::assign;
-pub use filter::{motion_check, FilterParams, OnlineFilter};
+pub use filter::{motion_check, replay_online, FilterParams, OnlineFilter};
 pub use tracker::{track_detections, Tracker};
 
 use crate::core::{Flow, FlowVolume};

@@ -70,6 +70,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             frames: Box::new(sim.frames.iter().cloned().map(Ok)),
             total: Some(sim.frames.len()),
             fps: None,
+            again: None,
         },
         &pipeline,
         Some(&truth),
@@ -82,6 +83,8 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             jsonl: None,
             frame_offset: 0,
             shard_filter: None,
+            checkpoints: None,
+            resume: None,
         },
     )?;
 

@@ -22,7 +22,8 @@ Examples:
   shimmer detect clip/ --out run/ --transform none     detect on the compensated flow directly
   shimmer detect --print-config > my.toml              every parameter, as a file to edit
   shimmer detect clip/ --out run/ --config my.toml --save-stages
-  shimmer detect clip.mp4 --out shards/1 --shard 1/4   the second of 4 frame ranges (then `shimmer merge`)";
+  shimmer detect clip.mp4 --out shards/1 --shard 1/4   the second of 4 frame ranges (then `shimmer merge`)
+  shimmer detect clip.mp4 --out run/ --resume          continue a run that was stopped or killed";
 
 /// `shimmer detect` options.
 #[derive(clap::Args, Debug)]
@@ -90,6 +91,10 @@ pub struct Args {
     /// seam; docs/cluster.md says how the default was measured).
     #[arg(long, value_name = "K", default_value_t = crate::shard::DEFAULT_OVERLAP, requires = "shard")]
     pub shard_overlap: usize,
+    /// Continue the unfinished run in --out from its last checkpoint (one is written after
+    /// each window): same input and parameters required; a finished run is left as it is.
+    #[arg(long, conflicts_with_all = ["shard", "print_config"])]
+    pub resume: bool,
 }
 
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
@@ -265,17 +270,27 @@ pub struct Outputs<'a> {
     pub shard_filter: Option<(&'a shimmer::track::FilterParams, &'a shimmer::track::TrackerParams)>,
     /// The JSON-lines feed (`-`: standard output).
     pub jsonl: Option<&'a Path>,
+    /// Write a checkpoint after each window, for `--resume`, with this identity of the
+    /// run's work ([`crate::resume::identity`]); `None`: no checkpoints.
+    pub checkpoints: Option<&'a str>,
+    /// The unfinished run to continue (its checkpoint's frame is the first of `Frames`).
+    pub resume: Option<&'a crate::resume::Resume>,
 }
 
 /// The frames a detection run reads, as they come.
 pub struct Frames<'a> {
     /// The frames, read lazily.
-    pub frames: Box<dyn Iterator<Item = anyhow::Result<Image>> + 'a>,
+    pub frames: FrameIter<'a>,
     /// How many there are, when known (a file; not a pipe).
     pub total: Option<usize>,
     /// Frames per second (a video), for the feed's times.
     pub fps: Option<f64>,
+    /// The frames again from the first, when a resumed run's report needs them.
+    pub again: Option<Box<dyn Fn() -> FrameIter<'a> + 'a>>,
 }
+
+/// Frames read lazily.
+pub type FrameIter<'a> = Box<dyn Iterator<Item = anyhow::Result<Image>> + 'a>;
 
 /// What a detection run found.
 pub struct Summary {
@@ -323,14 +338,43 @@ pub fn detect_frames(
         0
     };
     let run_json = dir.join("run.json");
-    let mut live = LiveOutputs::create(dir, outputs.jsonl, input.fps)?;
-    let mut stream = pipeline.stream(
-        0,
-        Collect {
-            stages: sample > 0 || outputs.save_stages,
-        },
-    )?;
+    let resume = outputs.resume;
+    // A resumed run makes its report's stage data again from the first frames, after its
+    // own work (`sample_again`): its stream keeps none.
+    let keep_below = if resume.is_some() { 0 } else { sample };
+    let collect = Collect {
+        stages: keep_below > 0 || outputs.save_stages,
+    };
     let mut gathered = Gathered::default();
+    let (mut live, mut stream, first) = match resume {
+        None => (
+            LiveOutputs::create(dir, outputs.jsonl, input.fps)?,
+            pipeline.stream(0, collect)?,
+            0,
+        ),
+        Some(r) => {
+            let stream = pipeline
+                .resume(&r.checkpoint, collect)
+                .map_err(|e| bad_input(format!("{}: {e}", dir.join(crate::resume::CHECKPOINT).display())))?;
+            for u in &r.replayed {
+                gathered.add(u.clone());
+            }
+            record
+                .results
+                .insert("resumed_from_frame".into(), r.checkpoint.resume_frame().into());
+            (
+                LiveOutputs::resume(dir, outputs.jsonl, input.fps, &r.replayed)?,
+                stream,
+                r.checkpoint.resume_frame(),
+            )
+        }
+    };
+    let mut journal = match outputs.checkpoints {
+        Some(_) => Some(crate::resume::Journal::open(dir, resume.map(|r| r.journal_bytes))?),
+        None => None,
+    };
+    let mut checkpoint_seconds = 0.0;
+    let mut windows_saved = stream.windows();
     let mut sample_frames: Vec<Image> = Vec::new();
     let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst));
     STOP.store(false, Ordering::SeqCst);
@@ -345,26 +389,34 @@ pub fn detect_frames(
         .progress_chars("=> "),
     );
     bar.0.set_length(input.total.unwrap_or(0) as u64);
+    bar.0.set_position(first as u64);
     bar.0.set_message("detect");
     let mut read_seconds = 0.0;
-    let mut frames_in = 0usize;
+    let mut frames_in = first;
     let mut interrupted = false;
-    let mut handle =
-        |u: StreamUpdate, gathered: &mut Gathered, record: &mut RunRecord, done: usize| -> anyhow::Result<()> {
-            live.write(&u)?;
-            if outputs.save_stages {
-                write_stages(dir, &u.stages)?;
-            }
-            let has_fields = !u.fields.is_empty();
-            let mut u = u;
-            u.stages.retain(|s| s.frame < sample);
-            gathered.add(u);
-            if has_fields {
-                record.frames_done = Some(done);
-                record.write(&run_json)?;
-            }
-            Ok(())
-        };
+    let mut handle = |u: StreamUpdate,
+                      gathered: &mut Gathered,
+                      record: &mut RunRecord,
+                      journal: &mut Option<crate::resume::Journal>,
+                      done: usize|
+     -> anyhow::Result<()> {
+        live.write(&u)?;
+        if let Some(j) = journal.as_mut() {
+            j.append(&u)?;
+        }
+        if outputs.save_stages {
+            write_stages(dir, &u.stages)?;
+        }
+        let has_fields = !u.fields.is_empty();
+        let mut u = u;
+        u.stages.retain(|s| s.frame < keep_below);
+        gathered.add(u);
+        if has_fields {
+            record.frames_done = Some(done);
+            record.write(&run_json)?;
+        }
+        Ok(())
+    };
     let mut frames = input.frames;
     loop {
         if STOP.load(Ordering::SeqCst) {
@@ -375,21 +427,46 @@ pub fn detect_frames(
         let Some(frame) = frames.next() else { break };
         let frame = frame?;
         read_seconds += t.elapsed().as_secs_f64();
-        if frames_in <= sample && sample > 0 {
+        if frames_in <= keep_below && keep_below > 0 {
             sample_frames.push(frame.clone());
         }
         frames_in += 1;
         let u = stream.push_frame(frame)?;
-        handle(u, &mut gathered, record, frames_in)?;
+        handle(u, &mut gathered, record, &mut journal, frames_in)?;
+        if let (Some(id), true) = (outputs.checkpoints, stream.windows() > windows_saved) {
+            // After the window's results are written: the checkpoint covers them.
+            let t = std::time::Instant::now();
+            let note = journal.as_ref().expect("opened with checkpoints").note(id);
+            write_bytes_atomic(
+                &dir.join(crate::resume::CHECKPOINT),
+                stream.checkpoint(&note).as_bytes(),
+            )?;
+            checkpoint_seconds += t.elapsed().as_secs_f64();
+            windows_saved = stream.windows();
+        }
         bar.0.inc(1);
     }
     bar.0.finish_and_clear();
     let (last, timings) = stream.finish()?;
-    handle(last, &mut gathered, record, frames_in)?;
+    handle(last, &mut gathered, record, &mut journal, frames_in)?;
     record.stages.push(StageTime {
         stage: "read".into(),
         seconds: read_seconds,
     });
+    if outputs.checkpoints.is_some() {
+        record.stages.push(StageTime {
+            stage: "checkpoint".into(),
+            seconds: checkpoint_seconds,
+        });
+    }
+    if let (Some(again), true) = (input.again.as_ref().filter(|_| resume.is_some()), sample > 0) {
+        let (stages, frames) = record.time("report_stages", || sample_again(pipeline, again(), sample))?;
+        gathered.add(StreamUpdate {
+            stages,
+            ..StreamUpdate::default()
+        });
+        sample_frames = frames;
+    }
     for (stage, seconds) in &timings {
         record.stages.push(StageTime {
             stage: stage.clone(),
@@ -434,6 +511,9 @@ pub fn detect_frames(
     } else {
         // The last write: the record marked finished, after every output.
         record.finish(&run_json, Some(frames_in))?;
+        if outputs.checkpoints.is_some() {
+            crate::resume::remove(dir)?;
+        }
     }
     Ok((
         Summary {
@@ -444,6 +524,36 @@ pub fn detect_frames(
         },
         eval,
     ))
+}
+
+/// The stage data of the first `sample` fields as a fresh run keeps them for its report, and
+/// the frames up to field `sample` (a resumed run's report: this runs the stream again over
+/// its first windows, and stops once those fields are final).
+fn sample_again(
+    pipeline: &Pipeline,
+    mut frames: FrameIter<'_>,
+    sample: usize,
+) -> anyhow::Result<(Vec<FieldStages>, Vec<Image>)> {
+    let mut stream = pipeline.stream(0, Collect { stages: true })?;
+    let (mut stages, mut images) = (Vec::new(), Vec::new());
+    while stages.len() < sample {
+        let u = match frames.next() {
+            Some(f) => {
+                let f = f?;
+                if images.len() <= sample {
+                    images.push(f.clone());
+                }
+                stream.push_frame(f)?
+            }
+            None => {
+                let (u, _) = stream.finish()?;
+                stages.extend(u.stages.into_iter().filter(|s| s.frame < sample));
+                break;
+            }
+        };
+        stages.extend(u.stages.into_iter().filter(|s| s.frame < sample));
+    }
+    Ok((stages, images))
 }
 
 /// Writes the stage fields of one update under `dir/stages/STAGE/NNNNNN.flo`.
@@ -490,6 +600,11 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let pipeline = Pipeline::new(shard.as_ref().map_or(cfg.clone(), |s| s.pipeline_config()))
         .map_err(|e| bad_input(format!("configuration: {e}")))?;
     if input == Path::new("-") {
+        if args.resume {
+            return Err(bad_input(
+                "--resume needs a file or folder: a pipe cannot be read again from a frame",
+            ));
+        }
         if shard.is_some() {
             return Err(bad_input(
                 "--shard needs a file or folder: a pipe's frames cannot be shared out",
@@ -531,10 +646,41 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         }
         None => record.inputs.push(fingerprint(&seq)?),
     }
+    let identity = crate::resume::identity(&record, &format!("{:?}", args.read.read_options()));
+    let resume = match args.resume {
+        false => None,
+        true => match crate::resume::plan(&dir, &record, &identity)? {
+            crate::resume::Plan::Finished => {
+                println!(
+                    "{} already holds the finished run of this input and these parameters: nothing to do",
+                    dir.display()
+                );
+                return Ok(());
+            }
+            crate::resume::Plan::Continue(r) => Some(r),
+        },
+    };
+    let first = resume.as_ref().map_or(0, |r| r.checkpoint.resume_frame());
+    if first >= seq.len() {
+        return Err(bad_input(format!(
+            "{}: the checkpoint resumes at frame {first}, but {} has {} frame(s)",
+            dir.join(crate::resume::CHECKPOINT).display(),
+            input.display(),
+            seq.len()
+        )));
+    }
     if shimmer::io::ffmpeg_available() {
         record.versions.insert("ffmpeg".into(), ffmpeg_version());
     }
-    ctx.say(format!("reading {} frame(s) of {}", seq.len(), input.display()));
+    match first {
+        0 => ctx.say(format!("reading {} frame(s) of {}", seq.len(), input.display())),
+        k => ctx.say(format!(
+            "resuming at frame {} of {} in {}",
+            k + 1,
+            seq.len(),
+            input.display()
+        )),
+    }
     let title = input
         .file_name()
         .map_or("run".into(), |n| n.to_string_lossy().into_owned());
@@ -543,9 +689,12 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         ctx,
         &dir,
         Frames {
-            frames: Box::new(seq.frames().map(|f| f.map_err(anyhow::Error::from))),
+            frames: Box::new(seq.frames_from(first).map(|f| f.map_err(anyhow::Error::from))),
             total: Some(seq.len()),
             fps,
+            again: Some(Box::new(|| -> FrameIter<'_> {
+                Box::new(seq.frames().map(|f| f.map_err(anyhow::Error::from)))
+            })),
         },
         &pipeline,
         truth.as_ref(),
@@ -558,6 +707,8 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             frame_offset: shard.as_ref().map_or(0, |s| s.range.offset()),
             shard_filter: shard.as_ref().map(|s| (&s.config.filter, &s.config.track)),
             jsonl: args.jsonl.as_deref(),
+            checkpoints: shard.is_none().then_some(identity.as_str()),
+            resume: resume.as_ref(),
         },
     )?;
     finish_run(&summary, eval.as_ref(), &dir);
@@ -600,6 +751,7 @@ fn run_stdin(
             frames: Box::new(frames.map(|f| f.map_err(anyhow::Error::from))),
             total: None,
             fps: None,
+            again: None,
         },
         pipeline,
         truth.as_ref(),
@@ -612,6 +764,8 @@ fn run_stdin(
             jsonl: args.jsonl.as_deref(),
             frame_offset: 0,
             shard_filter: None,
+            checkpoints: None,
+            resume: None,
         },
     )?;
     finish_run(&summary, eval.as_ref(), &dir);

@@ -47,29 +47,60 @@ impl LiveOutputs {
     /// Starts `dir/tracks.txt` and `dir/detections.txt` empty, and the JSON-lines feed at
     /// `jsonl` (`-` for standard output). `fps` gives each frame's time in the feed.
     pub fn create(dir: &Path, jsonl: Option<&Path>, fps: Option<f64>) -> anyhow::Result<Self> {
-        let jsonl: Option<Box<dyn Write>> = match jsonl {
-            None => None,
-            Some(p) if p == Path::new("-") => Some(Box::new(std::io::stdout())),
-            Some(p) => Some(Box::new(
-                File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
-            )),
-        };
         Ok(LiveOutputs {
             tracks: create(&dir.join("tracks.txt"))?,
             detections: create(&dir.join("detections.txt"))?,
-            jsonl,
+            jsonl: feed(jsonl)?,
             fps,
         })
     }
 
+    /// The growing outputs of a resumed run (`detect --resume`): `tracks.txt` and
+    /// `detections.txt` are replaced (atomically) by what the updates `replayed` had made of
+    /// them, then grow from there; the feed starts over with their lines.
+    pub fn resume(
+        dir: &Path,
+        jsonl: Option<&Path>,
+        fps: Option<f64>,
+        replayed: &[StreamUpdate],
+    ) -> anyhow::Result<Self> {
+        let (mut tracks, mut detections) = (String::new(), String::new());
+        for u in replayed {
+            let (t, d) = texts(u);
+            tracks.push_str(&t);
+            detections.push_str(&d);
+        }
+        let open = |name: &str, text: &str| -> anyhow::Result<(PathBuf, File)> {
+            let path = dir.join(name);
+            shimmer::io::write_bytes_atomic(&path, text.as_bytes())?;
+            let f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(&path)
+                .with_context(|| format!("{}: cannot write", path.display()))?;
+            Ok((path, f))
+        };
+        let mut live = LiveOutputs {
+            tracks: open("tracks.txt", &tracks)?,
+            detections: open("detections.txt", &detections)?,
+            jsonl: feed(jsonl)?,
+            fps,
+        };
+        for u in replayed {
+            live.feed(u)?;
+        }
+        Ok(live)
+    }
+
     /// Appends what became final and flushes.
     pub fn write(&mut self, update: &StreamUpdate) -> anyhow::Result<()> {
-        let dets: Vec<Detection> = update.fields.iter().flat_map(|f| f.detections.clone()).collect();
-        append(&mut self.detections, &format_mot(&MotFile::new(detection_rows(&dets))))?;
-        append(
-            &mut self.tracks,
-            &format_mot(&MotFile::new(track_rows(&as_tracks(&update.states)))),
-        )?;
+        let (tracks, detections) = texts(update);
+        append(&mut self.detections, &detections)?;
+        append(&mut self.tracks, &tracks)?;
+        self.feed(update)
+    }
+
+    /// Writes an update's lines to the feed, flushed.
+    fn feed(&mut self, update: &StreamUpdate) -> anyhow::Result<()> {
         if let Some(out) = self.jsonl.as_mut() {
             let mut text = String::new();
             for line in feed_lines(update, self.fps) {
@@ -82,6 +113,26 @@ impl LiveOutputs {
         }
         Ok(())
     }
+}
+
+/// The rows an update adds to `tracks.txt` and `detections.txt`.
+fn texts(update: &StreamUpdate) -> (String, String) {
+    let dets: Vec<Detection> = update.fields.iter().flat_map(|f| f.detections.clone()).collect();
+    (
+        format_mot(&MotFile::new(track_rows(&as_tracks(&update.states)))),
+        format_mot(&MotFile::new(detection_rows(&dets))),
+    )
+}
+
+/// The JSON-lines feed at `jsonl` (`-` for standard output).
+fn feed(jsonl: Option<&Path>) -> anyhow::Result<Option<Box<dyn Write>>> {
+    Ok(match jsonl {
+        None => None,
+        Some(p) if p == Path::new("-") => Some(Box::new(std::io::stdout())),
+        Some(p) => Some(Box::new(
+            File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
+        )),
+    })
 }
 
 /// States `(id, state)` as one-state tracks, for [`track_rows`].

@@ -20,6 +20,7 @@ mod info;
 mod live;
 mod merge;
 mod report;
+mod resume;
 mod shard;
 
 use std::process::ExitCode;

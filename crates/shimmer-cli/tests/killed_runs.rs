@@ -5,11 +5,9 @@
 //! `.*.tmp-shimmer*` file may stay, as `io::atomic` documents; the video's is
 //! `.PID.tmp-shimmer.mp4`).
 //!
-//! What tells a finished run from an unfinished one today: `run.json` is written once the
-//! results are (and again after the report), and `report.html` last. So in a fresh folder,
-//! no `run.json` means the run did not get past its results, and no `report.html` means it
-//! did not finish. `run.json` itself carries no "finished" mark: a run killed while it
-//! rewrites an old folder leaves the old run's record in place (not checked here).
+//! What tells a finished run from an unfinished one: `run.json` says `"finished": true` in
+//! its last write, after every other output. And a killed streamed run continues with
+//! `detect --resume` from its last checkpoint, to the tracks of a run never killed.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -29,6 +27,16 @@ fn whole(p: &Path) -> Result<(), String> {
         "json" => serde_json::from_slice::<serde_json::Value>(&bytes)
             .map(drop)
             .map_err(|e| e.to_string()),
+        // The checkpoint (written atomically, with a SHA-256 of its bytes) and the journal of
+        // results (appended in whole records, as tracks.txt in whole lines).
+        "bin" => shimmer::pipeline::StreamCheckpoint::from_bytes(bytes)
+            .map(drop)
+            .map_err(|e| e.to_string()),
+        "log" => match shimmer::pipeline::StreamUpdate::read_records(&bytes) {
+            Ok((_, n)) if n == bytes.len() => Ok(()),
+            Ok((_, n)) => Err(format!("{} byte(s) after the last whole record", bytes.len() - n)),
+            Err(e) => Err(e.to_string()),
+        },
         "html" | "svg" => {
             let end = if p.extension().unwrap() == "html" {
                 "</html>"
@@ -169,4 +177,184 @@ fn a_killed_detect_leaves_only_whole_files_and_run_json_only_after_the_results()
     }
     // A bound for CI far above the ~3 s a run takes on 2 shared cores.
     assert!(t < Duration::from_secs(120), "{t:?}");
+}
+
+/// The files of a run folder that must agree byte for byte between two runs of one input.
+fn results(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut names = vec!["tracks.txt".to_string(), "detections.txt".into(), "tracks.json".into()];
+    let mut figures: Vec<String> = std::fs::read_dir(dir.join("figures"))
+        .map(|r| {
+            r.map(|e| format!("figures/{}", e.unwrap().file_name().to_string_lossy()))
+                .collect()
+        })
+        .unwrap_or_default();
+    figures.sort();
+    names.extend(figures);
+    names.push("annotated.gif".into());
+    names
+        .into_iter()
+        .map(|n| {
+            let bytes = std::fs::read(dir.join(&n)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(&n).display()));
+            (n, bytes)
+        })
+        .collect()
+}
+
+fn record(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("run.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_killed_run_resumes_from_its_checkpoint_to_the_tracks_of_a_run_never_killed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let clip = tmp.path().join("clip");
+    let sim = shimmer()
+        .args(["simulate", "scene", "--preset", "tiny", "--frames", "40", "-q", "--out"])
+        .arg(&clip)
+        .output()
+        .unwrap();
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let frames = clip.join("frames");
+    // Windows of 8 fields every 6: 39 fields make 6 windows, a checkpoint after each.
+    let detect_with = |overlap: &str, out: &Path, extra: &[&str]| {
+        let mut c = shimmer();
+        c.arg("detect")
+            .arg(&frames)
+            .args(["--window", "8", "--overlap", overlap, "-q", "--out"])
+            .arg(out)
+            .args(extra);
+        c
+    };
+    let detect = |out: &Path, extra: &[&str]| detect_with("2", out, extra);
+
+    let full = tmp.path().join("full");
+    let start = Instant::now();
+    let out = detect(&full, &[]).output().unwrap();
+    let t_full = start.elapsed();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // A finished run leaves no checkpoint behind.
+    assert!(!full.join("checkpoint.bin").exists() && !full.join("checkpoint.log").exists());
+    let full_record = record(&full);
+    let stage = |r: &serde_json::Value, name: &str| {
+        r["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["stage"] == name)
+            .map(|s| s["seconds"].as_f64().unwrap())
+    };
+    let work: f64 = ["flow", "camera", "outliers", "decompose", "detect", "track", "filter"]
+        .iter()
+        .map(|s| stage(&full_record, s).unwrap())
+        .sum();
+    eprintln!(
+        "uninterrupted run: {t_full:?}; pipeline stages {work:.3} s, checkpoints {:.4} s",
+        stage(&full_record, "checkpoint").unwrap()
+    );
+
+    // Killed with SIGKILL once its checkpoint is that of the third window (of 6; polled every
+    // millisecond): after the first, the last window may still reach back to frame 0.
+    let killed = tmp.path().join("killed");
+    let mut child = detect(&killed, &[])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut checkpoint_size = 0;
+    while child.try_wait().unwrap().is_none() {
+        // Written atomically: whole whenever it is there.
+        let ckpt = std::fs::read(killed.join("checkpoint.bin"))
+            .ok()
+            .map(|b| shimmer::pipeline::StreamCheckpoint::from_bytes(b).unwrap());
+        if let Some(c) = ckpt.filter(|c| c.windows() >= 3) {
+            child.kill().unwrap();
+            checkpoint_size = c.as_bytes().len();
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let _ = child.wait();
+    assert!(
+        checkpoint_size > 0,
+        "the run finished before its third checkpoint was seen"
+    );
+    eprintln!("checkpoint.bin after the third window: {checkpoint_size} bytes");
+    check_folder(&killed);
+    assert_eq!(record(&killed)["finished"], false);
+    let before = results_partial(&killed);
+
+    // Another configuration, another input, a folder without a run, standard input: refused
+    // with one line naming what is wrong, exit 2, and nothing written.
+    let refused = |c: &mut Command, says: &str| {
+        let out = c.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(says), "{err}");
+    };
+    refused(
+        &mut detect_with("3", &killed, &["--resume"]),
+        "other parameters: stream.overlap = 2 there, 3 here",
+    );
+    refused(
+        detect(&killed, &["--resume"]).args(["--frames", "0:39"]),
+        "another input",
+    );
+    refused(
+        &mut detect(&tmp.path().join("empty"), &["--resume"]),
+        "no run to resume",
+    );
+    refused(
+        shimmer()
+            .args(["detect", "-", "--resume", "-q", "--out"])
+            .arg(&killed)
+            .stdin(Stdio::null()),
+        "--resume needs a file or folder",
+    );
+    assert!(
+        results_partial(&killed) == before,
+        "a refused resume changed the folder"
+    );
+
+    // Resumed: the same tracks, detections, tracks.json and figures, byte for byte.
+    let start = Instant::now();
+    let out = detect(&killed, &["--resume"]).output().unwrap();
+    let t_resumed = start.elapsed();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    eprintln!("resumed run: {t_resumed:?}");
+    let (a, b) = (results(&full), results(&killed));
+    assert_eq!(a.len(), b.len());
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{name} differs from the uninterrupted run's");
+    }
+    assert!(!a[0].1.is_empty(), "the object is tracked");
+    let r = record(&killed);
+    assert_eq!(r["finished"], true);
+    assert_eq!(r["frames_done"], 40);
+    assert_eq!(r["results"]["tracks"], full_record["results"]["tracks"]);
+    let from = r["results"]["resumed_from_frame"].as_u64().unwrap();
+    assert!(from > 0 && from < 40, "resumed from frame {from}");
+    assert!(!killed.join("checkpoint.bin").exists());
+    check_folder(&killed);
+
+    // A finished run is left as it is: nothing to do, exit 0, no file rewritten.
+    let run_json = std::fs::read(killed.join("run.json")).unwrap();
+    let out = detect(&killed, &["--resume"]).output().unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("nothing to do"));
+    assert_eq!(std::fs::read(killed.join("run.json")).unwrap(), run_json);
+}
+
+/// The files of an unfinished run, to tell that a refused resume left them alone.
+fn results_partial(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    [
+        "tracks.txt",
+        "detections.txt",
+        "run.json",
+        "checkpoint.bin",
+        "checkpoint.log",
+    ]
+    .iter()
+    .map(|n| (n.to_string(), std::fs::read(dir.join(n)).unwrap()))
+    .collect()
 }

@@ -238,3 +238,142 @@ fn shards_on_the_window_grid_decompose_as_the_single_run() {
         );
     }
 }
+
+/// What a stream's updates say, results and stage data, in a form that compares bit for bit
+/// (floats by their bits).
+fn fingerprint_of(updates: &[shimmer::pipeline::StreamUpdate]) -> (Vec<String>, Vec<Vec<u32>>) {
+    let mut results = Vec::new();
+    let mut stages = Vec::new();
+    for u in updates {
+        results.extend(u.fields.iter().map(|f| format!("{f:?}")));
+        results.extend(u.states.iter().map(|s| format!("{s:?}")));
+        for s in &u.stages {
+            let mut bits = vec![s.frame as u32];
+            let mut planes = vec![&s.flow, &s.camera, &s.compensated];
+            if let Some((c, t)) = &s.parts {
+                planes.extend([c, t]);
+            }
+            for p in planes {
+                bits.extend(p.iter().flat_map(|z| [z.re.to_bits(), z.im.to_bits()]));
+            }
+            stages.push(bits);
+        }
+    }
+    (results, stages)
+}
+
+#[test]
+fn a_stream_stopped_at_every_window_and_resumed_from_its_checkpoint_gives_the_same_results() {
+    use shimmer::pipeline::StreamCheckpoint;
+    // 25 frames, 24 fields: windows of 8 fields every 4 end at fields 8, 12, …, 24, so the
+    // stream ends with its last window (join centre then runs that window again on resume).
+    let mut scene = preset("courtyard1").unwrap();
+    (scene.width, scene.height, scene.frames, scene.seed) = (96, 96, 25, 3);
+    let sim = render_scene(&scene, &NoProgress).unwrap();
+    // Two threads, whatever the machine: the flow batches (one pair per thread) decide when
+    // fields arrive, and so which windows run before the stream ends.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    pool.install(|| resumed_streams_agree(&sim));
+
+    // A checkpoint resumes only with its own parameters, and torn bytes are refused.
+    let p = short_windows(Join::Centre);
+    let mut stream = p.stream(0, Collect::default()).unwrap();
+    for f in &sim.frames[..12] {
+        stream.push_frame(f.clone()).unwrap();
+    }
+    let ckpt = stream.checkpoint("");
+    let mut cfg = p.config().clone();
+    cfg.stream.overlap = 2;
+    let other = Pipeline::new(cfg).unwrap();
+    let e = other.resume(&ckpt, Collect::default()).err().unwrap().to_string();
+    assert!(e.contains("other parameters"), "{e}");
+    let bytes = ckpt.as_bytes();
+    for torn in [
+        &bytes[..bytes.len() - 1],
+        &bytes[..10],
+        b"SHIMCKPT and more bytes than the hash".as_slice(),
+    ] {
+        let e = StreamCheckpoint::from_bytes(torn.to_vec()).unwrap_err().to_string();
+        assert!(e.starts_with("checkpoint: "), "{e}");
+    }
+}
+
+/// Windows of 8 fields every 4, the curvelet scales following the window (3 would need 12
+/// fields).
+fn short_windows(join: Join) -> Pipeline {
+    let mut cfg = with_window(8, 4, join).config().clone();
+    cfg.decompose.curvelet3d.nbscales = None;
+    Pipeline::new(cfg).unwrap()
+}
+
+/// The stream run in one go, and stopped after every window and resumed from its
+/// checkpoint's bytes: the same updates.
+fn resumed_streams_agree(sim: &Simulation) {
+    use shimmer::pipeline::{StreamCheckpoint, StreamUpdate};
+    for (join, integrate) in [(Join::Centre, 3), (Join::Crossfade, 1)] {
+        let mut cfg = short_windows(join).config().clone();
+        // Integration holds fields in the detector across a checkpoint.
+        cfg.detect.integrate = integrate;
+        let p = Pipeline::new(cfg).unwrap();
+        let collect = Collect { stages: true };
+        let mut whole = Vec::new();
+        let mut stream = p.stream(500, collect).unwrap();
+        for f in &sim.frames {
+            whole.push(stream.push_frame(f.clone()).unwrap());
+        }
+        let windows = stream.windows();
+        whole.push(stream.finish().unwrap().0);
+
+        // The same frames, stopped after every window: checkpointed, the stream dropped, the
+        // checkpoint's bytes read back and resumed from its frame.
+        let mut got = Vec::new();
+        let mut stream = p.stream(500, collect).unwrap();
+        let mut next = 0;
+        let mut stops = 0;
+        while next < sim.frames.len() {
+            let before = stream.windows();
+            got.push(stream.push_frame(sim.frames[next].clone()).unwrap());
+            next += 1;
+            if stream.windows() > before {
+                let ckpt = stream.checkpoint("note ✓");
+                drop(stream);
+                let ckpt = StreamCheckpoint::from_bytes(ckpt.as_bytes().to_vec()).unwrap();
+                assert_eq!(ckpt.note(), "note ✓");
+                assert_eq!(ckpt.windows(), stops + 1);
+                // Frames are read again from the first buffered field's: W fields and the
+                // frames of one flow batch at most.
+                let from = ckpt.resume_frame() - 500;
+                assert!(from < next && next - from <= 8 + 3, "from {from}, next {next}");
+                stream = p.resume(&ckpt, collect).unwrap();
+                next = from;
+                stops += 1;
+            }
+        }
+        got.push(stream.finish().unwrap().0);
+        // On two threads fields arrive in pairs, so all five windows (ending at fields 8, 12,
+        // 16, 20, 24) run before the stream ends: a stop after each.
+        assert_eq!((stops, windows), (5, 5), "{join:?}");
+        // Bit for bit: every field's detections, threshold, peak and outlier flag, every
+        // track state, and the stage data of every field, in the same order.
+        let (a, b) = (fingerprint_of(&whole), fingerprint_of(&got));
+        assert_eq!(a.0, b.0, "{join:?}");
+        assert!(a.1 == b.1, "{join:?}: stage data differ");
+        assert_eq!(a.1.len(), 24);
+        assert!(
+            a.0.iter().any(|r| r.contains("matched: true")),
+            "{join:?}: something is tracked"
+        );
+
+        // The journal's records give the results back, bit for bit; a torn last one is left out.
+        let mut journal = Vec::new();
+        for u in &whole {
+            u.append_record(&mut journal);
+        }
+        let (read, n) = StreamUpdate::read_records(&journal[..journal.len() - 1]).unwrap();
+        assert_eq!(read.len(), whole.len() - 1);
+        assert!(n < journal.len());
+        let (read, n) = StreamUpdate::read_records(&journal).unwrap();
+        assert_eq!(n, journal.len());
+        assert_eq!(fingerprint_of(&read).0, a.0);
+    }
+}

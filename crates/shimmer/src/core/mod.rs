@@ -1,6 +1,7 @@
 //! Core types shared by every stage: images, flow fields and volumes, boxes, detections and
 //! tracks. Nothing here reads files or runs an algorithm.
 
+pub(crate) mod bin;
 mod flow;
 mod geometry;
 mod progress;

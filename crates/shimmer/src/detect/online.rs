@@ -56,7 +56,51 @@ pub struct OnlineDetector {
     decided: usize,
 }
 
+crate::core::bin::bin_struct!(StreamField { on, motion });
+crate::core::bin::bin_struct!(FieldStats { n, mean, m2 });
+
 impl OnlineDetector {
+    /// Encodes the state (not the parameters) for a checkpoint: the fields held for
+    /// integration and the past magnitudes the thresholds pool.
+    pub(crate) fn save(&self, out: &mut Vec<u8>) {
+        use crate::core::bin::Bin;
+        self.held.put(out);
+        self.held_from.put(out);
+        self.past.put(out);
+        self.pushed.put(out);
+        self.decided.put(out);
+    }
+
+    /// A detector with `params` in the state [`OnlineDetector::save`] encoded.
+    pub(crate) fn restore(params: DetectParams, d: &mut crate::core::bin::Dec<'_>) -> Result<Self, String> {
+        use crate::core::bin::Bin;
+        let mut det = OnlineDetector::new(params).map_err(|e| e.to_string())?;
+        det.held = Bin::get(d)?;
+        det.held_from = Bin::get(d)?;
+        det.past = Bin::get(d)?;
+        det.pushed = Bin::get(d)?;
+        det.decided = Bin::get(d)?;
+        if det.held_from + det.held.len() != det.pushed || det.decided > det.pushed {
+            return Err(format!(
+                "detector state holds fields {} to {} of {} pushed, {} decided: not one state",
+                det.held_from,
+                det.held_from + det.held.len(),
+                det.pushed,
+                det.decided
+            ));
+        }
+        Ok(det)
+    }
+
+    /// Whether every field held is `h × w`.
+    pub(crate) fn planes_are(&self, h: usize, w: usize) -> bool {
+        let d = (h, w);
+        self.held
+            .iter()
+            .all(|f| f.on.dim() == d && f.motion.as_ref().is_none_or(|(v, m)| v.dim() == d && m.dim() == d))
+            && self.past.iter().all(|(m, _)| m.dim() == d)
+    }
+
     /// A detector for a stream of fields; fails on parameters out of range.
     pub fn new(params: DetectParams) -> Result<Self, Error> {
         Ok(OnlineDetector {

@@ -199,13 +199,21 @@ impl RunRecord {
     /// same parameters and the same shard. A shard that finds such a record in its output
     /// folder skips its work.
     pub fn finished_same_work(&self, planned: &RunRecord) -> bool {
-        let same_inputs = self.inputs.len() == planned.inputs.len()
+        self.finished
+            && self.same_inputs(planned)
+            && self.parameters == planned.parameters
+            && self.shard == planned.shard
+    }
+
+    /// Whether this record read the same inputs as `other`: files, sizes and SHA-256 (the
+    /// paths they were named by may differ).
+    pub fn same_inputs(&self, other: &RunRecord) -> bool {
+        self.inputs.len() == other.inputs.len()
             && self
                 .inputs
                 .iter()
-                .zip(&planned.inputs)
-                .all(|(a, b)| (a.files, a.bytes, &a.sha256) == (b.files, b.bytes, &b.sha256));
-        self.finished && same_inputs && self.parameters == planned.parameters && self.shard == planned.shard
+                .zip(&other.inputs)
+                .all(|(a, b)| (a.files, a.bytes, &a.sha256) == (b.files, b.bytes, &b.sha256))
     }
 
     /// Reads a record written by [`RunRecord::write`].

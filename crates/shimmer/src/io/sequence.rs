@@ -321,8 +321,16 @@ impl Sequence {
 
     /// The selected frames, decoded one at a time, in order.
     pub fn frames(&self) -> Frames<'_> {
+        self.frames_from(0)
+    }
+
+    /// The selected frames from frame `k` of the selection on (none when `k` is past the
+    /// last), decoded one at a time, in order; the frames before `k` are not read (a video's
+    /// decoder starts at frame `k`).
+    pub fn frames_from(&self, k: usize) -> Frames<'_> {
+        let k = k.min(self.len);
         let inner = match &self.source {
-            SourceKind::Folder { files } => FramesInner::Folder(files.iter()),
+            SourceKind::Folder { files } => FramesInner::Folder(files[k.min(files.len())..].iter()),
             SourceKind::Video { .. } => FramesInner::Video {
                 frames: None,
                 started: false,
@@ -331,7 +339,7 @@ impl Sequence {
         Frames {
             seq: self,
             inner,
-            done: 0,
+            done: k,
         }
     }
 
@@ -531,8 +539,8 @@ impl Iterator for Frames<'_> {
                     *started = true;
                     match VideoFrames::spawn(
                         &self.seq.path,
-                        self.seq.first,
-                        self.seq.len,
+                        self.seq.first + self.done,
+                        self.seq.len - self.done,
                         self.seq.file_dim,
                         self.seq.bit_depth,
                     ) {

@@ -11,6 +11,7 @@
 //! println!("{} tracks", out.tracks.len());
 //! ```
 
+mod checkpoint;
 mod config;
 mod masks;
 pub mod merge;
@@ -19,6 +20,7 @@ mod run;
 pub mod shard;
 mod stream;
 
+pub use checkpoint::StreamCheckpoint;
 pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
 pub use masks::track_masks;
 pub use merge::{agreement, merge_shards, merge_tracks, Agreement, MergeParams, Merged, ShardTracks};

@@ -34,6 +34,9 @@ pub enum Error {
     /// Tracking failed.
     #[error("tracking: {0}")]
     Track(#[from] track::Error),
+    /// A stream's checkpoint cannot be resumed (torn, of another version or configuration).
+    #[error("checkpoint: {0}")]
+    BadCheckpoint(String),
     /// The stream's window or overlap is out of range.
     #[error("stream: {0}")]
     BadStream(String),

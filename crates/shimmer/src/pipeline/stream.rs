@@ -24,6 +24,9 @@
 //! A field's detections are final `W − O/2 + integrate/2` fields after it arrives at most
 //! (the rest of its window, then the integration); a track's states once it is kept.
 //! Memory holds about `W` fields of every stage, whatever the stream's length.
+//!
+//! [`Stream::checkpoint`] takes the stream's state after a window, and [`Pipeline::resume`]
+//! continues from it to the same results (`pipeline/checkpoint.rs`).
 
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -163,48 +166,54 @@ pub struct FieldResult {
 }
 
 /// A field waiting in the window buffer: `V` and `M`.
-struct Buffered {
+pub(super) struct Buffered {
     flow: Array2<Complex>,
     camera: Array2<Complex>,
 }
 
 /// A field decomposed by the last window processed but not yet final.
-struct Rest {
-    field: usize,
-    compensated: Array2<Complex>,
-    parts: Option<(Array2<Complex>, Array2<Complex>)>,
-    outlier: bool,
+pub(super) struct Rest {
+    pub(super) field: usize,
+    pub(super) compensated: Array2<Complex>,
+    pub(super) parts: Option<(Array2<Complex>, Array2<Complex>)>,
+    pub(super) outlier: bool,
 }
 
 /// A pipeline run on a stream (module docs); made by [`Pipeline::stream`].
 pub struct Stream {
-    pipeline: Pipeline,
-    collect: Collect,
-    first_frame: usize,
-    dim: Option<(usize, usize)>,
+    pub(super) pipeline: Pipeline,
+    pub(super) collect: Collect,
+    pub(super) first_frame: usize,
+    pub(super) dim: Option<(usize, usize)>,
     /// Frames waiting for their flow; the first is the last frame of the previous batch.
-    frames: Vec<Image>,
-    frames_in: usize,
+    pub(super) frames: Vec<Image>,
+    pub(super) frames_in: usize,
     /// The last fields' `V` and `M`, from field `buf_from` on.
-    buf: VecDeque<Buffered>,
-    buf_from: usize,
-    fields_in: usize,
+    pub(super) buf: VecDeque<Buffered>,
+    pub(super) buf_from: usize,
+    pub(super) fields_in: usize,
     /// Fields made final by the windows so far.
-    joined: usize,
+    pub(super) joined: usize,
     /// Start of the next window.
-    next_window: usize,
+    pub(super) next_window: usize,
     /// End of the last window processed.
-    last_end: usize,
+    pub(super) last_end: usize,
     /// The last window's fields past `joined`.
-    rest: Vec<Rest>,
-    detector: OnlineDetector,
+    pub(super) rest: Vec<Rest>,
+    /// Whether `rest` was left out of the checkpoint this stream resumed from (join
+    /// `centre` needs it only when the stream ends with that window, and then the window is
+    /// run again).
+    pub(super) rest_dropped: bool,
+    /// Windows run so far.
+    pub(super) windows: usize,
+    pub(super) detector: OnlineDetector,
     /// `M` of the fields given to detection and not yet tracked (and the last one tracked).
-    cameras: VecDeque<(usize, FlowVolume)>,
+    pub(super) cameras: VecDeque<(usize, FlowVolume)>,
     /// Fields flagged as outliers and not yet tracked.
-    outliers: VecDeque<usize>,
-    tracker: Tracker,
-    filter: OnlineFilter,
-    timings: Vec<(String, f64)>,
+    pub(super) outliers: VecDeque<usize>,
+    pub(super) tracker: Tracker,
+    pub(super) filter: OnlineFilter,
+    pub(super) timings: Vec<(String, f64)>,
 }
 
 impl Pipeline {
@@ -226,6 +235,8 @@ impl Pipeline {
             next_window: 0,
             last_end: 0,
             rest: Vec::new(),
+            rest_dropped: false,
+            windows: 0,
             detector: OnlineDetector::new(cfg.detect.clone())?,
             cameras: VecDeque::new(),
             outliers: VecDeque::new(),
@@ -243,6 +254,11 @@ impl Stream {
     /// Frames pushed so far.
     pub fn frames_in(&self) -> usize {
         self.frames_in
+    }
+
+    /// Windows run so far (a [`Stream::checkpoint`] is worth taking after each).
+    pub fn windows(&self) -> usize {
+        self.windows
     }
 
     /// Wall time per stage so far: (stage, seconds).
@@ -377,7 +393,7 @@ impl Stream {
         }
         let n = self.fields_in;
         if self.joined < n {
-            if self.last_end == n {
+            if self.last_end == n && !self.rest_dropped {
                 // The last window processed ends with the stream: its rest is final as it is.
                 let rest = std::mem::take(&mut self.rest);
                 update.extend(self.emit(rest)?);
@@ -473,7 +489,9 @@ impl Stream {
             }
         }
         self.rest = later;
+        self.rest_dropped = false;
         self.last_end = end;
+        self.windows += 1;
         self.emit(now)
     }
 
@@ -593,3 +611,18 @@ impl CameraMotion for OneField<'_> {
         (frame == self.frame).then(|| self.volume.displacement(0, x, y))?
     }
 }
+
+crate::core::bin::bin_struct!(Rest {
+    field,
+    compensated,
+    parts,
+    outlier
+});
+crate::core::bin::bin_struct!(Threshold { mean, std, value });
+crate::core::bin::bin_struct!(FieldResult {
+    frame,
+    detections,
+    threshold,
+    peak,
+    outlier
+});

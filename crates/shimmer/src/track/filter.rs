@@ -315,7 +315,42 @@ struct Pending {
     seen: usize,
 }
 
+crate::core::bin::bin_struct!(MotionEvidence {
+    moved,
+    carried,
+    scene,
+    path
+});
+crate::core::bin::bin_struct!(Pending { evidence, last, seen });
+
 impl OnlineFilter {
+    /// Encodes the state (not the parameters) for a checkpoint; maps in key order, so that
+    /// one state always encodes to the same bytes.
+    pub(crate) fn save(&self, out: &mut Vec<u8>) {
+        use crate::core::bin::Bin;
+        let mut pending: Vec<(u64, Pending)> = self.pending.iter().map(|(k, v)| (*k, v.clone())).collect();
+        pending.sort_by_key(|p| p.0);
+        let mut kept: Vec<(u64, (u64, Option<usize>))> = self.kept.iter().map(|(k, v)| (*k, *v)).collect();
+        kept.sort_by_key(|p| p.0);
+        pending.put(out);
+        kept.put(out);
+        self.next_id.put(out);
+    }
+
+    /// A filter made as [`OnlineFilter::new`] in the state [`OnlineFilter::save`] encoded.
+    pub(crate) fn restore(
+        params: FilterParams,
+        coasting: bool,
+        d: &mut crate::core::bin::Dec<'_>,
+    ) -> Result<Self, String> {
+        use crate::core::bin::Bin;
+        let mut f = OnlineFilter::new(params, coasting).map_err(|e| e.to_string())?;
+        f.pending = Vec::<(u64, Pending)>::get(d)?.into_iter().collect();
+        f.kept = Vec::<(u64, (u64, Option<usize>))>::get(d)?.into_iter().collect();
+        f.next_id = Bin::get(d)?;
+        Ok(f)
+    }
+
     /// A filter with validated parameters, for a tracker that reports coasting states
     /// between matches when `coasting` ([`super::TrackerParams::report_coasting`]).
     ///

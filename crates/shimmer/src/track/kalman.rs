@@ -38,6 +38,8 @@ pub(crate) struct Kalman {
     r: DMatrix<f64>,
 }
 
+crate::core::bin::bin_struct!(Kalman { x, p, f, q, r });
+
 impl Kalman {
     /// A filter started at a measured position with zero velocity (and acceleration).
     pub fn new(model: MotionModel, noise: &Noise, position: (f64, f64)) -> Self {

@@ -21,6 +21,15 @@ struct Live {
     last_box: BBox,
 }
 
+crate::core::bin::bin_struct!(Live {
+    filter,
+    id,
+    hits,
+    misses,
+    states,
+    last_box
+});
+
 /// A multi-object tracker, fed one frame of detections at a time.
 ///
 /// ```
@@ -76,6 +85,26 @@ impl Tracker {
     /// The parameters in use.
     pub fn params(&self) -> &TrackerParams {
         &self.params
+    }
+
+    /// Encodes the state (not the parameters) for a checkpoint.
+    pub(crate) fn save(&self, out: &mut Vec<u8>) {
+        use crate::core::bin::Bin;
+        self.live.put(out);
+        self.done.put(out);
+        self.next_id.put(out);
+        self.last_frame.put(out);
+    }
+
+    /// A tracker with `params` in the state [`Tracker::save`] encoded.
+    pub(crate) fn restore(params: TrackerParams, d: &mut crate::core::bin::Dec<'_>) -> Result<Self, String> {
+        use crate::core::bin::Bin;
+        let mut t = Tracker::new(params).map_err(|e| e.to_string())?;
+        t.live = Bin::get(d)?;
+        t.done = Bin::get(d)?;
+        t.next_id = Bin::get(d)?;
+        t.last_frame = Bin::get(d)?;
+        Ok(t)
     }
 
     /// Processes the detections of `frame`, which must follow the previous step's frame.

@@ -418,6 +418,9 @@ pub fn detect_frames(
         Ok(())
     };
     let mut frames = input.frames;
+    // When each frame was read, until its field's detections are written (latency).
+    let mut arrivals: std::collections::VecDeque<(usize, std::time::Instant)> = Default::default();
+    let mut latency = Latency::default();
     loop {
         if STOP.load(Ordering::SeqCst) {
             interrupted = true;
@@ -430,9 +433,12 @@ pub fn detect_frames(
         if frames_in <= keep_below && keep_below > 0 {
             sample_frames.push(frame.clone());
         }
+        arrivals.push_back((frames_in, std::time::Instant::now()));
         frames_in += 1;
         let u = stream.push_frame(frame)?;
+        let finals: Vec<usize> = u.fields.iter().map(|f| f.frame).collect();
         handle(u, &mut gathered, record, &mut journal, frames_in)?;
+        latency.written(&finals, &mut arrivals, frames_in);
         if let (Some(id), true) = (outputs.checkpoints, stream.windows() > windows_saved) {
             // After the window's results are written: the checkpoint covers them.
             let t = std::time::Instant::now();
@@ -453,6 +459,7 @@ pub fn detect_frames(
         stage: "read".into(),
         seconds: read_seconds,
     });
+    record.results.insert("latency".into(), latency.summary());
     if outputs.checkpoints.is_some() {
         record.stages.push(StageTime {
             stage: "checkpoint".into(),
@@ -818,4 +825,56 @@ fn ffmpeg_version() -> String {
                 .map(|l| l.split_whitespace().nth(2).unwrap_or("").to_string())
         })
         .unwrap_or_default()
+}
+
+/// The delay from a frame's arrival (read from the input) to its field's detections being
+/// written and flushed, over the fields made final while frames still arrive (those the end of
+/// the input flushes wait for no later frame, and are left out).
+#[derive(Default)]
+struct Latency {
+    frames: Vec<usize>,
+    seconds: Vec<f64>,
+}
+
+impl Latency {
+    /// Fields `finals` were just written, `arrived` frames having been read.
+    fn written(
+        &mut self,
+        finals: &[usize],
+        arrivals: &mut std::collections::VecDeque<(usize, std::time::Instant)>,
+        arrived: usize,
+    ) {
+        for &f in finals {
+            while arrivals.front().is_some_and(|&(k, _)| k < f) {
+                arrivals.pop_front();
+            }
+            if let Some(&(k, t)) = arrivals.front().filter(|(k, _)| *k == f) {
+                self.frames.push(arrived - 1 - k);
+                self.seconds.push(t.elapsed().as_secs_f64());
+            }
+        }
+    }
+
+    /// `{"fields", "frames": {mean, max}, "seconds": {mean, p95, max}}`, or null without fields.
+    fn summary(&self) -> serde_json::Value {
+        if self.frames.is_empty() {
+            return serde_json::Value::Null;
+        }
+        let n = self.frames.len() as f64;
+        let mut s = self.seconds.clone();
+        s.sort_by(f64::total_cmp);
+        let p95 = s[((0.95 * n).ceil() as usize).clamp(1, s.len()) - 1];
+        serde_json::json!({
+            "fields": self.frames.len(),
+            "frames": {
+                "mean": self.frames.iter().sum::<usize>() as f64 / n,
+                "max": self.frames.iter().max(),
+            },
+            "seconds": {
+                "mean": s.iter().sum::<f64>() / n,
+                "p95": p95,
+                "max": s[s.len() - 1],
+            },
+        })
+    }
 }

@@ -69,6 +69,22 @@ fn a_windowed_run_feeds_jsonl_and_its_files_agree() {
     assert_eq!(record["finished"], true);
     assert_eq!(record["frames_done"], 30);
     assert_eq!(record["parameters"]["stream"]["window"], 8);
+    // Latency, over the fields made final before the input ended (windows at 0, 6, 12, 18 of
+    // 29 fields; the last window's are flushed by the end): a field waits at most for the
+    // rest of its window (W = 8 fields) and the flow batch (one pair per thread, and this
+    // machine has at most a few dozen), so a bound of 8 + 64 frames cannot fail by threads,
+    // while a field reported before its frame arrived (a wrong frame index) or never
+    // (none measured) fails it.
+    let lat = &record["results"]["latency"];
+    let n = lat["fields"].as_u64().expect("latency measured");
+    assert!((12..29).contains(&n), "{lat}");
+    let max = lat["frames"]["max"].as_u64().unwrap();
+    assert!((2..=8 + 64).contains(&max), "{lat}");
+    let (mean_s, max_s) = (
+        lat["seconds"]["mean"].as_f64().unwrap(),
+        lat["seconds"]["max"].as_f64().unwrap(),
+    );
+    assert!(mean_s > 0.0 && mean_s <= max_s, "{lat}");
 
     // One line per field (frames 1 … 29, each once and in order), then late lines.
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(&feed)

@@ -5,9 +5,10 @@
 #
 # (deploy/slurm/submit.sh does this and submits the merge job after it.) Each task writes
 # OUT/shard-I/. A task whose folder already holds its finished output skips its work, so a
-# failed array is resubmitted as it is. A shard needs about 100 bytes per pixel and frame it
-# reads and 0.3 CPU-s per frame at 413 × 178 (bench/README.md, "Shards": 0.77 GiB, 28 CPU-s for
-# 106 frames); the requests below cover about 290 such frames, or 70 of 640 × 480. Scale --mem
+# failed array is resubmitted as it is. A shard streams: it needs about 100 bytes per pixel and
+# field of a window (W = 64: 475 MiB at 413 × 178, whatever its length) and 0.28 CPU-s per frame
+# read at 413 × 178 (bench/README.md, "Shards"); the requests below cover frames up to about
+# 640 × 480, and about 12,000 frames of 413 × 178 in time. Scale --mem with the pixels per frame
 # and --time with a shard's frames × pixels (deploy/slurm/README.md).
 #SBATCH --job-name=shimmer-shard
 #SBATCH --cpus-per-task=2

@@ -14,21 +14,24 @@ use anyhow::Context as _;
 use clap::{Subcommand, ValueEnum};
 use serde_json::json;
 use shimmer::core::Progress as _;
-use shimmer::io::mot::{track_rows, write_mot, MotFile};
+use shimmer::io::mot::{format_mot, MotFile};
 use shimmer::io::run_record::{InputFingerprint, RunRecord};
-use shimmer::io::{flo::write_flo, write_png, BitDepth};
+use shimmer::io::{flo::write_flo, write_atomic, write_png, BitDepth};
 use shimmer::simulate::{
-    self, CameraMode, Degrader, NearLayerParams, NearStyle, ObjectBox, ObjectPaths, Optics, PlumeParams, Psf,
-    SceneParams, SceneRenderer, TemporalModel, TiltAmplitude, TurbulenceParams,
+    self, CameraMode, Degrader, NearLayerParams, NearStyle, ObjectPaths, Optics, PlumeParams, Psf, SceneParams,
+    SceneRenderer, TemporalModel, TiltAmplitude, TurbulenceParams,
 };
 
 use crate::common::{bad_input, Context, InputArgs, OutArgs};
 
 mod write;
 
-use write::{create_layout, frame_jobs, name, remove_stale, write_json, writes_layered, Job, WriterPool};
+use write::{
+    create_layout, frame_jobs, name, remove_stale, truth_rows, write_json, write_scene_json, writes_layered, Job,
+    SceneDescription, WriterPool,
+};
 #[allow(unused_imports)] // the `demo` command (issue 7) writes its sequence with these
-pub use write::{scene_description, write_frame, write_simulation};
+pub use write::{write_frame, write_simulation};
 
 pub const EXAMPLES: &str = "\
 Examples:
@@ -37,6 +40,7 @@ Examples:
   shimmer simulate scene --preset approach --seed 3 --out sim/approach
   shimmer simulate scene --preset courtyard1 --size 256 --frames 64 --dust --camera follow --out sim/dusty
   shimmer simulate scene --preset field1 --d-over-r0 5 --aperture-m 0.1 --ifov-urad 4 --out sim/f1
+  shimmer simulate scene --preset courtyard1 --size 256 --frames 20000 --out sim/long
   shimmer simulate turbulence clip/ --tilt-px 1.5 --correlation-px 20 --temporal-rho 0.9 --out sim/clip
   shimmer simulate turbulence street.mp4 --frames 0:50 --wind-px 1,0 --out sim/street
 
@@ -46,7 +50,16 @@ frame k to k+1: I1(x + u) = I0(x)), truth/camera_layered/ (.flo, with poles or b
 the camera flow with the near layer's parallax, eq. 1 at its depth where it dominates),
 truth/occlusion/ (PNG, 255 where the true flow is not
 backed by one surface in both frames), truth/tilt/ (.flo: degraded frame k at y shows clean
-frame k at y + tilt(y)), scene.json (every parameter, the seed, the version), run.json.";
+frame k at y + tilt(y)), scene.json (every parameter, the seed, the version), run.json.
+
+Long sequences (more than 150 frames; up to 100000) are made in memory that does not grow with their
+length, each frame written as it is made: the camera wanders about a mean view (each component of its
+pose folded back within ±0.3 rad or T/Z, the frame's corners kept within 75° of the mean view's axis),
+the background is generated in tiles as the camera reaches it, and objects drive out of view and are
+replaced by new ones entering from the edges (new ids; each id's rows in gt.txt are one spell in view).
+Sequences of at most 150 frames are made exactly as before, except those that failed (\"the camera travels
+so far that the background would be …\"): they now render, bounded and tiled as long ones. Details:
+docs/formats.md, \"Long sequences\".";
 
 /// `shimmer simulate` options.
 #[derive(clap::Args, Debug)]
@@ -310,7 +323,7 @@ pub struct SceneOptions {
     /// speeds and turbulence stay in pixels).
     #[arg(long, value_name = "WxH", allow_hyphen_values = true)]
     pub size: Option<String>,
-    /// Number of frames.
+    /// Number of frames, 2 to 100000; past 150 a long sequence (see below), in bounded memory.
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
     pub frames: Option<i64>,
     /// Master seed of every random choice.
@@ -550,7 +563,7 @@ pub fn scene_params(a: &SceneOptions) -> anyhow::Result<SceneParams> {
 fn run_scene(ctx: &Context, cmd: SceneCmd) -> anyhow::Result<()> {
     let a = &cmd.scene;
     let params = scene_params(a)?;
-    let renderer = SceneRenderer::new(&params).map_err(sim_error)?;
+    let mut renderer = SceneRenderer::new(&params).map_err(sim_error)?;
     let out = cmd.out.prepare(&[])?;
     let mut record = RunRecord::start(json!({ "preset": a.preset, "scene": &params }));
     if let Some(bg) = &a.background {
@@ -558,31 +571,29 @@ fn run_scene(ctx: &Context, cmd: SceneCmd) -> anyhow::Result<()> {
             .inputs
             .push(InputFingerprint::of_files(bg, std::slice::from_ref(bg))?);
     }
-    let description = scene_description(
-        &params,
-        Some(&a.preset),
-        a.background.as_deref(),
-        renderer
-            .turbulence()
-            .map(|t| serde_json::to_value(t).expect("plain data")),
-        renderer.camera_motion(),
-        renderer.objects(),
-    );
     let depth: BitDepth = a.bit_depth.into();
     let progress = ctx.progress();
     progress.start(params.frames as u64, "simulate");
-    let objects = renderer.objects().to_vec();
     let t0 = std::time::Instant::now();
-    let boxes = write_stream(&out, depth, renderer, &progress)?;
+    let boxed = write_stream(&out, depth, &mut renderer, &progress)?;
     progress.finish();
-    let tracks = simulate::tracks_from_boxes(&objects, &boxes);
-    write_mot(&out.join("gt.txt"), &MotFile::new(track_rows(&tracks)))?;
-    write_json(&out.join("scene.json"), &description)?;
+    write_scene_json(
+        &out.join("scene.json"),
+        &SceneDescription {
+            params: &params,
+            preset: Some(&a.preset),
+            background: a.background.as_deref(),
+            turbulence: renderer
+                .turbulence()
+                .map(|t| serde_json::to_value(t).expect("plain data")),
+            camera: renderer.camera_motion(),
+            objects: renderer.objects(),
+        },
+    )?;
     record.stages.push(shimmer::io::run_record::StageTime {
         stage: "simulate".into(),
         seconds: t0.elapsed().as_secs_f64(),
     });
-    let boxed: usize = tracks.iter().map(|t| t.states.len()).sum();
     record.results.insert("frames".into(), json!(params.frames));
     record.results.insert("gt_boxes".into(), json!(boxed));
     record.write(&out.join("run.json"))?;
@@ -591,48 +602,57 @@ fn run_scene(ctx: &Context, cmd: SceneCmd) -> anyhow::Result<()> {
         params.frames,
         params.width,
         params.height,
-        objects.len(),
+        renderer.objects().len(),
         boxed,
         out.display()
     ));
     Ok(())
 }
 
-/// Renders on this thread (rayon inside) while the writer pool writes; returns the boxes of
-/// every frame.
+/// Renders on this thread (rayon inside) while the writer pool writes each frame's files as
+/// it is made, and appends each frame's truth rows to `gt.txt` (written atomically: a
+/// temporary file beside it, renamed once the last frame is in); returns the number of boxes.
+/// Memory does not grow with the number of frames.
 fn write_stream(
     out: &Path,
     depth: BitDepth,
-    renderer: SceneRenderer,
+    renderer: &mut SceneRenderer,
     progress: &crate::common::Progress,
-) -> anyhow::Result<Vec<Vec<ObjectBox>>> {
+) -> anyhow::Result<usize> {
     let frames = renderer.params().frames;
     let layered = writes_layered(renderer.params());
     create_layout(out, layered.is_some())?;
     let pool = WriterPool::new();
-    let mut boxes = Vec::with_capacity(frames);
     let mut failure = None;
-    for f in renderer {
-        match f {
-            Ok(f) => {
-                boxes.push(f.boxes.clone());
-                if !frame_jobs(out, f, depth, layered).into_iter().all(|j| pool.submit(j)) {
-                    break; // a write failed: reported by finish()
+    let mut boxed = 0;
+    let gt = write_atomic(&out.join("gt.txt"), |w| {
+        for f in renderer.by_ref() {
+            let f = match f {
+                Ok(f) => f,
+                Err(e) => {
+                    failure = Some(sim_error(e));
+                    return Err(std::io::Error::other("the simulation failed"));
                 }
-                progress.advance(1);
+            };
+            let mut rows = truth_rows(&f.boxes, f.index);
+            rows.sort_by_key(|r| r.id);
+            boxed += rows.len();
+            w.write_all(format_mot(&MotFile::new(rows)).as_bytes())?;
+            if !frame_jobs(out, f, depth, layered).into_iter().all(|j| pool.submit(j)) {
+                // A write failed: reported by finish(); no gt.txt without its frames.
+                return Err(std::io::Error::other("a frame's file could not be written"));
             }
-            Err(e) => {
-                failure = Some(sim_error(e));
-                break;
-            }
+            progress.advance(1);
         }
-    }
+        Ok(())
+    });
     pool.finish()?;
     if let Some(e) = failure {
         return Err(e);
     }
+    gt?;
     remove_stale(out, frames, layered.is_some())?;
-    Ok(boxes)
+    Ok(boxed)
 }
 
 fn run_turbulence(ctx: &Context, a: TurbulenceCmd) -> anyhow::Result<()> {

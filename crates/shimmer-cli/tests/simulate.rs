@@ -117,6 +117,8 @@ fn bad_options_exit_2_before_writing_anything() {
         (&["--preset", "tiny", "--size", "-5"], "-5"),
         (&["--preset", "tiny", "--frames", "-3"], "--frames -3"),
         (&["--preset", "tiny", "--frames", "1"], "--frames 1"),
+        // Any length up to 100000 frames renders in bounded memory; beyond is an error.
+        (&["--preset", "tiny", "--frames", "100001"], "--frames 100001"),
         (&["--preset", "tiny", "--d-over-r0", "0"], "--d-over-r0 0"),
         (&["--preset", "tiny", "--d-over-r0", "-2"], "--d-over-r0 -2"),
         (&["--preset", "tiny", "--object-size", "200x10"], "does not fit"),
@@ -226,4 +228,59 @@ fn turbulence_degrades_a_folder_and_can_be_a_no_op() {
     );
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!dir.path().join("n").exists());
+}
+
+#[test]
+fn a_long_scene_is_written_as_it_is_made_with_objects_coming_and_going() {
+    // 400 frames of 32² (a long sequence: over 150 frames), hand-held camera, no turbulence:
+    // before issue 15 this failed ("the camera travels so far that the background would be
+    // …"); now every frame is written and gt.txt holds each object's one spell in view.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("long");
+    let args = [
+        "simulate",
+        "scene",
+        "--preset",
+        "tiny",
+        "--size",
+        "32",
+        "--frames",
+        "400",
+        "--no-turbulence",
+        "-q",
+        "--out",
+        s(&out),
+    ];
+    let o = shimmer(&args, None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frames = std::fs::read_dir(out.join("frames")).unwrap().count();
+    assert_eq!(frames, 400);
+    assert_eq!(std::fs::read_dir(out.join("truth/flow")).unwrap().count(), 399);
+    let gt = read_mot(&out.join("gt.txt")).unwrap();
+    let mut spans: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
+    for r in &gt.rows {
+        let b = r.bbox;
+        assert!(
+            b.left >= 0.0 && b.top >= 0.0 && b.right() <= 32.0 && b.bottom() <= 32.0,
+            "{r:?}"
+        );
+        spans.entry(r.id).or_default().push(r.frame);
+    }
+    // Rows in frame order, then id; one spell per id; several ids: objects left and were
+    // replaced by new ones.
+    assert!(gt
+        .rows
+        .windows(2)
+        .all(|w| (w[0].frame, w[0].id) < (w[1].frame, w[1].id)));
+    assert!(
+        spans.values().all(|f| f.windows(2).all(|w| w[1] == w[0] + 1)),
+        "{spans:?}"
+    );
+    assert!(spans.len() >= 3, "{} ids", spans.len());
+    let scene: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
+    let objects = scene["objects"].as_array().unwrap();
+    assert!(objects.len() >= spans.len());
+    assert!(objects.iter().skip(1).all(|o| o["first_frame"].as_u64().is_some()));
+    let run: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["results"]["gt_boxes"].as_u64(), Some(gt.rows.len() as u64));
 }

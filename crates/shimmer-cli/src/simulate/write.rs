@@ -6,8 +6,8 @@ use std::sync::mpsc;
 use anyhow::Context as _;
 use serde_json::json;
 use shimmer::core::{Flow, Image};
-use shimmer::io::mot::{track_rows, write_mot, MotFile};
-use shimmer::io::{flo::write_flo, write_bytes_atomic, write_png, BitDepth};
+use shimmer::io::mot::{track_rows, write_mot, MotFile, MotRow};
+use shimmer::io::{flo::write_flo, write_atomic, write_bytes_atomic, write_png, BitDepth};
 use shimmer::motion::RigidMotion;
 use shimmer::simulate::{self, NearStyle, SceneParams, SimulatedFrame, SimulatedSequence};
 
@@ -223,37 +223,143 @@ pub(super) fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<(
     Ok(())
 }
 
-/// The content of `scene.json`: every parameter, the seed, the version, the camera motions
-/// and the objects' paths.
-pub fn scene_description(
-    params: &SceneParams,
-    preset: Option<&str>,
-    background: Option<&Path>,
-    turbulence: Option<serde_json::Value>,
-    camera: &[RigidMotion],
-    objects: &[simulate::ObjectPath],
-) -> serde_json::Value {
+/// What `scene.json` describes.
+pub struct SceneDescription<'a> {
+    /// The parameters.
+    pub params: &'a SceneParams,
+    /// The preset named, if any.
+    pub preset: Option<&'a str>,
+    /// The background image file, if any.
+    pub background: Option<&'a Path>,
+    /// The turbulence in pixels (`Turbulence` as JSON), if any.
+    pub turbulence: Option<serde_json::Value>,
+    /// The camera motions.
+    pub camera: &'a [RigidMotion],
+    /// The objects' paths.
+    pub objects: &'a [simulate::ObjectPath],
+}
+
+/// The conventions `scene.json` states.
+fn conventions() -> serde_json::Value {
+    json!({
+        "flow": "truth/flow/k and truth/camera/k map frame k to k+1 on frame k's grid: I1(x + u) = I0(x)",
+        "camera": "RigidMotion per frame pair: omega rad/frame, t_over_z per frame, paper eq. 1 with N = max(H, W)/2",
+        "tilt": "truth/tilt/k: degraded frame k (before blur and noise) at y shows clean frame k at y + tilt(y)",
+        "gt": "MOTChallenge, 1-based frames, box = in-frame pixels the sprite touches; only frames where >= half the sprite is visible",
+        "files": "000001 is frame 0",
+    })
+}
+
+/// The content of `scene.json` as a JSON value: every parameter, the seed, the version, the
+/// camera motions and the objects' paths (the reference [`write_scene_json`] streams).
+#[cfg(test)]
+pub fn scene_description(d: &SceneDescription) -> serde_json::Value {
+    let params = d.params;
     json!({
         "kind": "scene",
         "shimmer_version": env!("CARGO_PKG_VERSION"),
-        "preset": preset,
+        "preset": d.preset,
         "seed": params.seed,
         "width": params.width,
         "height": params.height,
         "frames": params.frames,
-        "background_file": background,
+        "background_file": d.background,
         "params": params,
-        "turbulence_px": turbulence,
-        "camera_motion": camera,
-        "objects": objects,
-        "conventions": {
-            "flow": "truth/flow/k and truth/camera/k map frame k to k+1 on frame k's grid: I1(x + u) = I0(x)",
-            "camera": "RigidMotion per frame pair: omega rad/frame, t_over_z per frame, paper eq. 1 with N = max(H, W)/2",
-            "tilt": "truth/tilt/k: degraded frame k (before blur and noise) at y shows clean frame k at y + tilt(y)",
-            "gt": "MOTChallenge, 1-based frames, box = in-frame pixels the sprite touches; only frames where >= half the sprite is visible",
-            "files": "000001 is frame 0",
-        },
+        "turbulence_px": d.turbulence,
+        "camera_motion": d.camera,
+        "objects": d.objects,
+        "conventions": conventions(),
     })
+}
+
+/// One object as `scene.json` writes it: the keys in the order of a JSON value's map (sorted),
+/// `f32` grey levels as the `f64` a JSON value holds, the keys a path leaves out when they
+/// have their default left out; its states streamed, not built into a value.
+struct ObjectJson<'a>(&'a simulate::ObjectPath);
+
+impl serde::Serialize for ObjectJson<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let o = self.0;
+        let mut m = s.serialize_map(None)?;
+        m.serialize_entry("body", &f64::from(o.body))?;
+        m.serialize_entry("detail", &f64::from(o.detail))?;
+        if o.first_frame != 0 {
+            m.serialize_entry("first_frame", &o.first_frame)?;
+        }
+        m.serialize_entry("id", &o.id)?;
+        if let Some(v) = &o.in_view {
+            m.serialize_entry("in_view", v)?;
+        }
+        if let Some(v) = &o.left_at {
+            m.serialize_entry("left_at", v)?;
+        }
+        m.serialize_entry("length_px", &o.length_px)?;
+        if let Some(v) = &o.slot {
+            m.serialize_entry("slot", v)?;
+        }
+        m.serialize_entry("states", &o.states)?;
+        m.serialize_entry("width_px", &o.width_px)?;
+        m.end()
+    }
+}
+
+/// A sequence serialised item by item.
+struct Seq<I>(std::cell::RefCell<Option<I>>);
+
+impl<I: Iterator<Item = T>, T: serde::Serialize> serde::Serialize for Seq<I> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.borrow_mut().take().expect("serialised once"))
+    }
+}
+
+/// Writes `scene.json` (atomically): the bytes of [`scene_description`] pretty-printed, but
+/// streamed, so that a long sequence's camera motions and object states are never held as a
+/// JSON value as well.
+pub fn write_scene_json(path: &Path, d: &SceneDescription) -> anyhow::Result<()> {
+    use serde::ser::SerializeMap;
+    use serde::Serializer as _;
+    let params = serde_json::to_value(d.params)?;
+    write_atomic(path, |w| {
+        let mut ser = serde_json::Serializer::pretty(&mut *w);
+        let objects = Seq(std::cell::RefCell::new(Some(d.objects.iter().map(ObjectJson))));
+        (|| {
+            // The keys in sorted order, as a JSON value's map has them.
+            let mut m = ser.serialize_map(None)?;
+            m.serialize_entry("background_file", &d.background)?;
+            m.serialize_entry("camera_motion", d.camera)?;
+            m.serialize_entry("conventions", &conventions())?;
+            m.serialize_entry("frames", &d.params.frames)?;
+            m.serialize_entry("height", &d.params.height)?;
+            m.serialize_entry("kind", "scene")?;
+            m.serialize_entry("objects", &objects)?;
+            m.serialize_entry("params", &params)?;
+            m.serialize_entry("preset", &d.preset)?;
+            m.serialize_entry("seed", &d.params.seed)?;
+            m.serialize_entry("shimmer_version", env!("CARGO_PKG_VERSION"))?;
+            m.serialize_entry("turbulence_px", &d.turbulence)?;
+            m.serialize_entry("width", &d.params.width)?;
+            m.end()
+        })()
+        .map_err(std::io::Error::other)?;
+        w.write_all(b"\n")
+    })?;
+    Ok(())
+}
+
+/// The MOTChallenge rows of one frame's truth boxes (`conf = 1`, no world coordinates), in
+/// the order of the boxes.
+pub(super) fn truth_rows(boxes: &[simulate::ObjectBox], frame: usize) -> Vec<MotRow> {
+    boxes
+        .iter()
+        .map(|b| MotRow {
+            frame,
+            id: b.id as i64,
+            bbox: b.bbox,
+            conf: 1.0,
+            world: [-1.0; 3],
+        })
+        .collect()
 }
 
 /// Writes a simulated sequence held in memory in the layout of `shimmer simulate scene`:
@@ -286,13 +392,48 @@ pub fn write_simulation(
     }
     remove_stale(out, sim.frames.len(), layered)?;
     write_mot(&out.join("gt.txt"), &MotFile::new(track_rows(&sim.tracks)))?;
-    let desc = scene_description(
-        &sim.params,
-        preset,
-        None,
-        sim.turbulence.map(|t| serde_json::to_value(t).expect("plain data")),
-        &sim.camera,
-        &sim.objects,
-    );
-    write_json(&out.join("scene.json"), &desc)
+    write_scene_json(
+        &out.join("scene.json"),
+        &SceneDescription {
+            params: &sim.params,
+            preset,
+            background: None,
+            turbulence: sim.turbulence.map(|t| serde_json::to_value(t).expect("plain data")),
+            camera: &sim.camera,
+            objects: &sim.objects,
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shimmer::simulate::{preset, SceneRenderer};
+
+    #[test]
+    fn streamed_scene_json_is_the_json_value_pretty_printed() {
+        // A short scene (as before issue 15) and a long one whose objects leave and are
+        // replaced (the optional keys of a path), with and without turbulence.
+        let mut long = preset("tiny").unwrap();
+        (long.width, long.height, long.frames) = (48, 48, 400);
+        long.turbulence = None;
+        for p in [preset("dust").unwrap(), long] {
+            let r = SceneRenderer::new(&p).unwrap();
+            let d = SceneDescription {
+                params: &p,
+                preset: Some("tiny"),
+                background: None,
+                turbulence: r.turbulence().map(|t| serde_json::to_value(t).unwrap()),
+                camera: r.camera_motion(),
+                objects: r.objects(),
+            };
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("scene.json");
+            write_scene_json(&path, &d).unwrap();
+            let mut want = serde_json::to_string_pretty(&scene_description(&d)).unwrap();
+            want.push('\n');
+            // Byte for byte: `scene.json` of every earlier scene stays as it was.
+            assert_eq!(std::fs::read_to_string(&path).unwrap(), want);
+        }
+    }
 }

@@ -321,8 +321,30 @@ impl PullbackMap {
         self.y = ny;
     }
 
+    /// The view's size for the leash's walls ([`super::leash`]): half the log-determinant of the
+    /// map's Jacobian at the frame centre (its log scale: above 0 where a frame pixel sees more
+    /// than a pixel of the plane), and the largest distance from `c0`, in units of `n`, of the
+    /// scene points the grid sees.
+    pub(crate) fn view_size(&self, c0: [f64; 2], n: f64) -> (f64, f64) {
+        let (cx, cy) = (
+            0.5 * (self.frame_cols as f64 - 1.0),
+            0.5 * (self.frame_rows as f64 - 1.0),
+        );
+        let (ax, ay) = self.at(cx + 1.0, cy);
+        let (bx, by) = self.at(cx - 1.0, cy);
+        let (dx, dy) = self.at(cx, cy + 1.0);
+        let (ex, ey) = self.at(cx, cy - 1.0);
+        let det = 0.25 * ((ax - bx) * (dy - ey) - (dx - ex) * (ay - by));
+        let r2 = self
+            .x
+            .iter()
+            .zip(&self.y)
+            .fold(0.0f64, |m, (&x, &y)| m.max((x - c0[0]).powi(2) + (y - c0[1]).powi(2)));
+        (0.5 * det.abs().max(1e-300).ln(), r2.sqrt() / n)
+    }
+
     /// `(x_min, x_max, y_min, y_max)` of the scene points the grid sees.
-    fn extent(&self) -> [f64; 4] {
+    pub(crate) fn extent(&self) -> [f64; 4] {
         let (lo_x, hi_x) = self
             .x
             .iter()
@@ -347,17 +369,33 @@ pub(crate) fn extent_pad(e: &[f64; 4]) -> f64 {
 /// the map over 4 px: under 0.1 px for the handheld presets, a few pixels for a camera that
 /// wanders far (courtyard3's walk, whose view spans 840 px of the plane); callers pad the box
 /// ([`extent_pad`]).
+#[cfg(test)]
 pub(crate) fn world_extent(motions: &[RigidMotion], rows: usize, cols: usize, margin: usize) -> [f64; 4] {
+    world_extent_within(motions, rows, cols, margin, |_| true).expect("no limit")
+}
+
+/// [`world_extent`], or `None` as soon as the box so far fails `fits` (it only grows: a long
+/// sequence's is not carried to its end once it is too large).
+pub(crate) fn world_extent_within(
+    motions: &[RigidMotion],
+    rows: usize,
+    cols: usize,
+    margin: usize,
+    fits: impl Fn(&[f64; 4]) -> bool,
+) -> Option<[f64; 4]> {
     let m = margin as f64;
     let nodes = |n: usize| ((n as f64 - 1.0 + 2.0 * m) / 4.0).ceil().max(1.0) as usize + 1;
     let mut map = PullbackMap::grid(rows, cols, m, 1.0, nodes(rows), nodes(cols));
     let mut e = map.extent();
     for mo in motions {
+        if !fits(&e) {
+            return None;
+        }
         map.advance(mo);
         let f = map.extent();
         e = [e[0].min(f[0]), e[1].max(f[1]), e[2].min(f[2]), e[3].max(f[3])];
     }
-    e
+    fits(&e).then_some(e)
 }
 
 #[cfg(test)]

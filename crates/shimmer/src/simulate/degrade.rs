@@ -131,9 +131,8 @@ impl Degrader {
         self.next_with(|x, y| plane.bicubic(x, y, Boundary::Reflect))
     }
 
-    /// Degrades the next frame of a scene given by its continuous sampler `sample(x, y)`
-    /// (frame coordinates, defined beyond the frame).
-    pub(crate) fn next_with(&mut self, sample: impl Fn(f64, f64) -> f32 + Sync) -> Result<(Image, Flow), Error> {
+    /// The number of the next frame, moved on by one, or the error past the planned frames.
+    fn take_frame(&mut self) -> Result<usize, Error> {
         let k = self.next;
         if k >= self.frames {
             return Err(Error::TooManyFrames {
@@ -142,6 +141,24 @@ impl Degrader {
             });
         }
         self.next += 1;
+        Ok(k)
+    }
+
+    /// Draws the next frame's random fields (tilt, blur variation) and drops them: the state
+    /// after it is the state after degrading that frame (the noise has no state).
+    pub(crate) fn skip_frame(&mut self) -> Result<(), Error> {
+        self.take_frame()?;
+        self.tilt.next_field();
+        if let Some(field) = &mut self.blur_field {
+            field.next_field();
+        }
+        Ok(())
+    }
+
+    /// Degrades the next frame of a scene given by its continuous sampler `sample(x, y)`
+    /// (frame coordinates, defined beyond the frame).
+    pub(crate) fn next_with(&mut self, sample: impl Fn(f64, f64) -> f32 + Sync) -> Result<(Image, Flow), Error> {
+        let k = self.take_frame()?;
         let (rows, cols, m) = (self.rows, self.cols, self.margin);
         let (er, ec) = (rows + 2 * m, cols + 2 * m);
         let (tu, tv) = self.tilt.next_field();

@@ -14,9 +14,28 @@
 //! its motion relative to the scene is still its own `d_k`, and the background streams past
 //! at about its speed; the camera flow written as truth is this motion's eq. 1, as for every
 //! mode. With `speed_px = 0` the object stays at `c*`.
+//!
+//! A followed object drives on, so the camera would turn without end; long before a full
+//! turn its view reaches the reference plane's horizon, and the simulator before issue 15
+//! failed (its background canvas grew past 16384 px). A sequence that simulator could make is
+//! planned as it was (`bounded = false`: an object too fast for the operator, whose camera
+//! would turn more than [`MAX_ROTATION`] in a frame, is an error). Any other (long sequences,
+//! and short ones it failed on) is *bounded*: once the camera's summed pan and tilt
+//! `(Σωx, Σωy)` (its pose, as in [`super::leash`]) has a norm above `R`, the object steers
+//! back: its turn gains up to [`STEER`] rad/frame towards the heading `atan2(Σωx, −Σωy)`,
+//! along which the camera following it turns back (at the frame centre, eq. 1 gives
+//! `ωy = d_x/N`, `ωx = −d_y/N` for an object displacement `d`); the operator turns at most
+//! [`MAX_ROTATION`] per frame and catches up on the next frames; and the leash's walls hold
+//! the view's scale ([`super::leash::Steady`]). `R` is 0.8 rad in sequences of at most
+//! [`super::LONG_SEQUENCE`] frames (the simulator before failed near 1.1 rad) and in longer
+//! ones `max(0.1, 0.3 − 2v/(STEER·N))` rad: the turn back, a half circle of diameter
+//! `2v/STEER` px, carries the camera on by at most that over `N`, so the pose peaks near
+//! 0.3 rad (the view a hand-held clip of 100 frames has) and the object drives back and
+//! forth about the mean view.
 
 use super::camera::{ar1, CameraParams};
 use super::error::Error;
+use super::leash::Steady;
 use super::objects::{self, Look, ObjectParams, ObjectState};
 use super::seeds::{self, Stream};
 use crate::motion::{normalisation_px, RigidMotion};
@@ -28,8 +47,27 @@ const RHO: f64 = 0.85;
 /// The largest rotation per frame, rad: where eq. 1's small-motion flow stays invertible (as
 /// [`CameraParams`]' speed limit, `N/20` px/frame).
 const MAX_ROTATION: f64 = 0.05;
+/// The largest extra turn of a followed object steering back, rad/frame (module docs): a
+/// U-turn in 16 frames.
+const STEER: f64 = 0.2;
 
-/// The `frames − 1` motions of a camera following object 1 of `objects` (module docs).
+/// `R` of the module docs for a bounded sequence of `frames` frames and an object at `speed`
+/// px/frame in a frame of half-size `n`.
+fn return_norm(frames: usize, speed: f64, n: f64) -> f64 {
+    if frames <= super::LONG_SEQUENCE {
+        0.8
+    } else {
+        // Turning back takes a half circle of diameter 2v/STEER px, over which the camera
+        // turns on by that over N: start so that the pose peaks near 0.3.
+        (0.3 - 2.0 * speed / STEER / n).max(0.1)
+    }
+}
+
+/// The `frames − 1` motions of a camera following object 1 of `objects` (module docs), and
+/// object 1's state in each of the `frames` frames; `margin`: the padding of the renderer's
+/// map, which the leash's walls follow ([`super::leash::Steady`]); `bounded`: whether the
+/// pose is bounded (module docs; without, the plan of the simulator before issue 15).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn trajectory(
     camera: &CameraParams,
     objects: &ObjectParams,
@@ -37,7 +75,9 @@ pub(crate) fn trajectory(
     cols: usize,
     frames: usize,
     seed: u64,
-) -> Result<Vec<RigidMotion>, Error> {
+    margin: usize,
+    bounded: bool,
+) -> Result<(Vec<RigidMotion>, Vec<ObjectState>), Error> {
     if objects.count == 0 {
         return Err(Error::invalid(
             "camera",
@@ -61,6 +101,15 @@ pub(crate) fn trajectory(
         scale: 1.0,
     };
     let mut motions = Vec::with_capacity(n);
+    let mut states = Vec::with_capacity(frames);
+    states.push(st);
+    let limit = if bounded {
+        return_norm(frames, objects.speed_px * objects.linear_growth(), norm)
+    } else {
+        f64::INFINITY
+    };
+    let mut walls = bounded.then(|| Steady::new(rows, cols, margin, frames));
+    let mut pose = [0.0f64; 2];
     for k in 0..n {
         let (c, s) = (st.heading.cos(), st.heading.sin());
         let d = [objects.speed_px * st.scale * c, objects.speed_px * st.scale * s];
@@ -79,7 +128,7 @@ pub(crate) fn trajectory(
         let wx = (d2 * want[0] - b * want[1]) / det;
         let wy = (-c2 * want[0] + a * want[1]) / det;
         let rotation = wx.hypot(wy);
-        if rotation.is_nan() || rotation > MAX_ROTATION {
+        if rotation.is_nan() || (rotation > MAX_ROTATION && !bounded) {
             return Err(Error::invalid(
                 "object_speed",
                 objects.speed_px,
@@ -90,12 +139,42 @@ pub(crate) fn trajectory(
                 ),
             ));
         }
-        let m = RigidMotion {
+        // Bounded: where the operator cannot keep up (an object steering back, or grown by the
+        // camera's zoom) the camera turns as fast as it can (`MAX_ROTATION`) and the correction
+        // catches up on the next frames.
+        let (wx, wy) = if rotation > MAX_ROTATION {
+            (wx * MAX_ROTATION / rotation, wy * MAX_ROTATION / rotation)
+        } else {
+            (wx, wy)
+        };
+        let mut m = RigidMotion {
             omega: [wx, wy, 0.0],
             t_over_z: [0.0; 3],
         };
-        st = objects::step(&st, &m, objects.speed_px, turn(k), grow, rows, cols);
+        // The walls' zoom (bounded only): at the frame centre, where the object is, it moves
+        // nothing; the correction of the next frames absorbs the rest.
+        let tz = walls.as_ref().map_or(0.0, Steady::zoom);
+        if tz != 0.0 {
+            m.t_over_z[2] = tz;
+        }
+        if let Some(w) = &mut walls {
+            w.advance(&m);
+        }
+        let mut turn_k = turn(k);
+        if pose[0].hypot(pose[1]) > limit {
+            let back = pose[0].atan2(-pose[1]);
+            let d = (back - st.heading + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            turn_k += d.clamp(-STEER, STEER);
+        }
+        st = objects::step(&st, &m, objects.speed_px, turn_k, grow, rows, cols);
+        if tz != 0.0 {
+            // The walls' zoom does not grow the followed object (it lives as long as the
+            // sequence, and the zoom only undoes the view's drift): it recedes as much.
+            st.scale /= 1.0 + tz;
+        }
+        states.push(st);
         motions.push(m);
+        pose = [pose[0] + wx, pose[1] + wy];
     }
-    Ok(motions)
+    Ok((motions, states))
 }

@@ -122,6 +122,27 @@ pub(crate) fn bilinear_extrapolated2(a: &[f64], b: &[f64], rows: usize, cols: us
     (lerp(a), lerp(b))
 }
 
+/// Two `rows × cols` row-major planes filled pixel by pixel, rows in parallel: `f(row, col)`
+/// gives the pixel's value in each (a flow's `u` and `v`).
+pub(crate) fn fill_pair(
+    rows: usize,
+    cols: usize,
+    f: impl Fn(usize, usize) -> (f32, f32) + Sync,
+) -> (Vec<f32>, Vec<f32>) {
+    use rayon::prelude::*;
+    let mut u = vec![0.0f32; rows * cols];
+    let mut v = vec![0.0f32; rows * cols];
+    u.par_chunks_mut(cols)
+        .zip(v.par_chunks_mut(cols))
+        .enumerate()
+        .for_each(|(r, (lu, lv))| {
+            for c in 0..cols {
+                (lu[c], lv[c]) = f(r, c);
+            }
+        });
+    (u, v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

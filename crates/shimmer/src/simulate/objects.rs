@@ -199,8 +199,35 @@ pub struct ObjectPath {
     pub body: f32,
     /// Grey level offset of the windows (opposite sign to the body's contrast).
     pub detail: f32,
-    /// State per frame.
+    /// State per frame, from [`ObjectPath::first_frame`] on: through the last frame for an
+    /// object that stays in the scene, through the frame after the last it is drawn in for one
+    /// that leaves it (its motion to that frame is its true flow).
     pub states: Vec<ObjectState>,
+    /// The first frame the object is in: 0, except for the objects that replace those that
+    /// left the view in a long sequence ([`super::lifecycle`]). Not written to `scene.json`
+    /// when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub first_frame: usize,
+    /// The first frame it is no longer drawn in, when it leaves the scene before the end (long
+    /// sequences only). Not written to `scene.json` when it stays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_at: Option<usize>,
+    /// `[start, end)`: the frames where it counts as in view, the only ones where it can have a
+    /// box (long sequences: from the first frame at least half its sprite lies in the frame to
+    /// the first one after that where less than half does). `None`: every frame it is drawn in
+    /// (short sequences, where it gets a box wherever it is at least half visible). Not written
+    /// to `scene.json` when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub in_view: Option<[usize; 2]>,
+    /// Which label its pixels get: [`super::LABEL_OBJECT0`] + the slot. `None`: `id − 1` (every
+    /// object of a short sequence, and the first objects of a long one). Not written to
+    /// `scene.json` when `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slot: Option<u8>,
+}
+
+fn is_zero(x: &usize) -> bool {
+    *x == 0
 }
 
 /// Coverage of `[lo, hi]` at `x` (sprite units) with smooth edges: a logistic profile close
@@ -219,18 +246,64 @@ const EDGE: f64 = 1.0;
 const DETAIL_SIGMA: f64 = 0.8;
 
 impl ObjectPath {
+    /// Its state in frame `k`, if it has one ([`ObjectPath::states`]).
+    pub fn state(&self, k: usize) -> Option<&ObjectState> {
+        k.checked_sub(self.first_frame).and_then(|i| self.states.get(i))
+    }
+
+    /// Whether it is drawn in frame `k`.
+    pub fn drawn(&self, k: usize) -> bool {
+        k >= self.first_frame && k < self.left_at.unwrap_or(self.first_frame + self.states.len())
+    }
+
+    /// Whether it can have a box in frame `k` ([`ObjectPath::in_view`]).
+    pub fn can_box(&self, k: usize) -> bool {
+        self.drawn(k) && self.in_view.is_none_or(|[a, b]| a <= k && k < b)
+    }
+
+    /// The label offset of its pixels ([`ObjectPath::slot`]).
+    pub fn label_slot(&self) -> u8 {
+        self.slot.unwrap_or_else(|| (self.id - 1) as u8)
+    }
+
     /// Half the diagonal of the sprite in frame `k`, plus a pixel: every covered pixel lies
     /// within this distance of the centre.
+    ///
+    /// # Panics
+    /// If the object has no state in frame `k`.
     pub fn reach(&self, k: usize) -> f64 {
-        0.5 * (self.length_px * self.length_px + self.width_px * self.width_px).sqrt() * self.states[k].scale + 1.0
+        self.reach_at(&self.states[k - self.first_frame])
+    }
+
+    /// `[c0, c1, r0, r1]`: the whole-pixel columns `c0..=c1` and rows `r0..=r1` within
+    /// [`ObjectPath::reach`] of its centre in frame `k`, which hold every pixel it covers.
+    ///
+    /// # Panics
+    /// If the object has no state in frame `k`.
+    pub fn pixel_span(&self, k: usize) -> [i64; 4] {
+        let st = &self.states[k - self.first_frame];
+        let reach = self.reach_at(st);
+        [
+            (st.centre[0] - reach).floor() as i64,
+            (st.centre[0] + reach).ceil() as i64,
+            (st.centre[1] - reach).floor() as i64,
+            (st.centre[1] + reach).ceil() as i64,
+        ]
+    }
+
+    fn reach_at(&self, st: &ObjectState) -> f64 {
+        0.5 * (self.length_px * self.length_px + self.width_px * self.width_px).sqrt() * st.scale + 1.0
     }
 
     /// `(alpha, grey)` of the sprite at frame point `(x, y)` in frame `k`; alpha is 0 outside.
+    ///
+    /// # Panics
+    /// If the object has no state in frame `k`.
     #[inline]
     pub fn sample(&self, k: usize, x: f64, y: f64) -> (f32, f32) {
-        let st = &self.states[k];
+        let st = &self.states[k - self.first_frame];
         let (dx, dy) = (x - st.centre[0], y - st.centre[1]);
-        let reach = self.reach(k);
+        let reach = self.reach_at(st);
         if dx.abs() > reach || dy.abs() > reach {
             return (0.0, 0.0);
         }
@@ -258,8 +331,12 @@ impl ObjectPath {
     }
 
     /// The true displacement from frame `k` to `k + 1` of the sprite point at `(x, y)`.
+    ///
+    /// # Panics
+    /// If the object has no state in frame `k` or `k + 1`.
     pub fn flow_at(&self, k: usize, x: f64, y: f64) -> (f64, f64) {
-        similarity_flow(&self.states[k], &self.states[k + 1], x, y)
+        let i = k - self.first_frame;
+        similarity_flow(&self.states[i], &self.states[i + 1], x, y)
     }
 }
 
@@ -390,48 +467,67 @@ pub(crate) fn frame_centre(rows: usize, cols: usize) -> [f64; 2] {
     [0.5 * (cols as f64 - 1.0), 0.5 * (rows as f64 - 1.0)]
 }
 
-/// Plans every object's path through a sequence with the given camera motions; with
-/// `followed`, object 1 starts at the frame centre (the camera was planned to keep it there).
+/// The states of object `i` (its look `look`, its turns `turn`) in frames `0..=motions.len()`,
+/// laid out over those frames: centred in the frame, or crossing for objects 1 and 2 of
+/// [`ObjectPaths::Crossing`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn laid_out(
+    p: &ObjectParams,
+    i: usize,
+    look: &Look,
+    turn: &dyn Fn(usize) -> f64,
+    rows: usize,
+    cols: usize,
+    motions: &[RigidMotion],
+    grow: f64,
+) -> Vec<ObjectState> {
+    match p.paths {
+        ObjectPaths::Crossing { offset_widths } if i < 2 => {
+            crossing_path(p, i, offset_widths, rows, cols, motions, grow)
+        }
+        _ => centred_path(p, look, turn, rows, cols, motions, grow),
+    }
+}
+
+impl ObjectPath {
+    /// Object `i` of `p` with its look and states from frame `first_frame` on.
+    pub(crate) fn new(p: &ObjectParams, id: u64, look: &Look, states: Vec<ObjectState>, first_frame: usize) -> Self {
+        ObjectPath {
+            id,
+            length_px: p.size_px[0],
+            width_px: p.size_px[1],
+            body: look.body as f32,
+            detail: look.detail,
+            states,
+            first_frame,
+            left_at: None,
+            in_view: None,
+            slot: None,
+        }
+    }
+}
+
+/// Plans every object's path through a sequence with the given camera motions (a short one:
+/// [`super::lifecycle`] plans long ones); `followed`: object 1's states, which the follow
+/// camera was planned with ([`super::follow`]).
 pub(crate) fn plan(
     p: &ObjectParams,
     rows: usize,
     cols: usize,
     motions: &[RigidMotion],
     seed: u64,
-    followed: bool,
+    followed: Option<&[ObjectState]>,
 ) -> Vec<ObjectPath> {
     let grow = p.growth_per_frame(motions.len() + 1);
     (0..p.count)
         .map(|i| {
             let look = Look::draw(i, seed);
             let turn = look.turn(p.turn_rad);
-            let states = match p.paths {
-                _ if followed && i == 0 => walk(
-                    ObjectState {
-                        centre: frame_centre(rows, cols),
-                        heading: look.heading,
-                        scale: 1.0,
-                    },
-                    motions,
-                    p.speed_px,
-                    &turn,
-                    grow,
-                    rows,
-                    cols,
-                ),
-                ObjectPaths::Crossing { offset_widths } if i < 2 => {
-                    crossing_path(p, i, offset_widths, rows, cols, motions, grow)
-                }
-                _ => centred_path(p, &look, &turn, rows, cols, motions, grow),
+            let states = match followed {
+                Some(f) if i == 0 => f.to_vec(),
+                _ => laid_out(p, i, &look, &turn, rows, cols, motions, grow),
             };
-            ObjectPath {
-                id: i as u64 + 1,
-                length_px: p.size_px[0],
-                width_px: p.size_px[1],
-                body: look.body as f32,
-                detail: look.detail,
-                states,
-            }
+            ObjectPath::new(p, i as u64 + 1, &look, states, 0)
         })
         .collect()
 }
@@ -546,7 +642,7 @@ mod tests {
             20
         ];
         let p = ObjectParams::default();
-        let paths = plan(&p, 128, 160, &motions, 4, false);
+        let paths = plan(&p, 128, 160, &motions, 4, None);
         assert_eq!(paths.len(), 1);
         let o = &paths[0];
         assert_eq!(o.states.len(), 21);

@@ -28,6 +28,8 @@
 //!   99 % of it), so flow scores that leave out occlusions leave out the dust, whose look also
 //!   changes from frame to frame (it fades and grows) and so does not keep its brightness.
 
+use std::collections::VecDeque;
+
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -150,92 +152,123 @@ impl Blob {
     }
 }
 
-/// Every blob of a scene, and which are drawn in each frame.
+/// A scene's dust: the blobs alive in the frames being rendered, emitted as the frames come
+/// (a blob is planned whole when it is emitted: it only depends on its object's state then and
+/// on the camera motions to its end), so memory holds a few lifetimes' blobs, whatever the
+/// sequence's length.
 #[derive(Debug, Clone)]
 pub(crate) struct Plume {
-    blobs: Vec<Blob>,
-    /// Per frame: the blobs alive (age below their life), in drawing order, with their age.
-    alive: Vec<Vec<(usize, usize)>>,
+    params: PlumeParams,
+    rows: usize,
+    cols: usize,
+    frames: usize,
+    seed: u64,
+    /// The blobs emitted in frames before `emitted` that may still be alive, in drawing
+    /// (emission) order.
+    blobs: VecDeque<Blob>,
+    emitted: usize,
+}
+
+impl Blob {
+    /// Its age in frame `k` if it is drawn then (alive: emitted, younger than its life).
+    #[inline]
+    fn age(&self, k: usize) -> Option<usize> {
+        let a = k.checked_sub(self.first)?;
+        (a < self.states.len().min(self.life)).then_some(a)
+    }
 }
 
 impl Plume {
-    /// Plans the blobs of every object through the camera motions (module docs).
-    pub(crate) fn plan(
-        p: &PlumeParams,
-        objects: &[ObjectPath],
-        motions: &[RigidMotion],
-        rows: usize,
-        cols: usize,
-        seed: u64,
-    ) -> Self {
-        let frames = motions.len() + 1;
-        let mut blobs = Vec::new();
-        for e in 0..frames {
-            let n = ((e + 1) as f64 * p.rate).floor() - (e as f64 * p.rate).floor();
-            for (i, o) in objects.iter().enumerate() {
-                let mut rng = seeds::rng(seed, Stream::Plume, i as u64, e as u64);
-                let st = &o.states[e];
-                let (c, s) = (st.heading.cos(), st.heading.sin());
-                let (half_l, w) = (0.5 * o.length_px * st.scale, o.width_px * st.scale);
-                let speed = if e + 1 < frames {
-                    let q = &o.states[e + 1];
+    /// The plume of a scene of `frames` frames (module docs); no blob yet.
+    pub(crate) fn new(p: &PlumeParams, rows: usize, cols: usize, frames: usize, seed: u64) -> Self {
+        Plume {
+            params: *p,
+            rows,
+            cols,
+            frames,
+            seed,
+            blobs: VecDeque::new(),
+            emitted: 0,
+        }
+    }
+
+    /// Brings the plume to frame `k`: emits the blobs of every frame up to `k` by the objects
+    /// drawn then, and forgets those faded before frame `k − 1`.
+    pub(crate) fn advance_to(&mut self, k: usize, objects: &[ObjectPath], motions: &[RigidMotion]) {
+        while self.emitted <= k && self.emitted < self.frames {
+            self.emit(self.emitted, objects, motions);
+            self.emitted += 1;
+        }
+        let keep_from = k.saturating_sub(1);
+        while self
+            .blobs
+            .front()
+            .is_some_and(|b| b.first + b.states.len().min(b.life) <= keep_from)
+        {
+            self.blobs.pop_front();
+        }
+    }
+
+    /// The blobs emitted in frame `e` (module docs).
+    fn emit(&mut self, e: usize, objects: &[ObjectPath], motions: &[RigidMotion]) {
+        let (p, frames, rows, cols) = (&self.params, self.frames, self.rows, self.cols);
+        let n = ((e + 1) as f64 * p.rate).floor() - (e as f64 * p.rate).floor();
+        for o in objects.iter().filter(|o| o.drawn(e)) {
+            let mut rng = seeds::rng(self.seed, Stream::Plume, o.id - 1, e as u64);
+            let st = o.state(e).expect("drawn");
+            let (c, s) = (st.heading.cos(), st.heading.sin());
+            let (half_l, w) = (0.5 * o.length_px * st.scale, o.width_px * st.scale);
+            let speed = match o.state(e + 1) {
+                Some(q) if e + 1 < frames => {
                     // The object's own displacement: its step minus the camera's flow there.
                     let (u, v) = motions[e].flow_at(st.centre[0], st.centre[1], rows, cols, 1.0);
                     [q.centre[0] - st.centre[0] - u, q.centre[1] - st.centre[1] - v]
-                } else {
-                    [0.0, 0.0]
-                };
-                for _ in 0..n as usize {
-                    let across = rng.random_range(-0.4..0.4) * w;
-                    let r0 = p.radius * o.width_px * st.scale;
-                    let back = half_l + r0;
-                    let centre = [
-                        st.centre[0] - back * c - across * s,
-                        st.centre[1] - back * s + across * c,
-                    ];
-                    let phi = st.heading + std::f64::consts::PI + rng.random_range(-CONE..CONE);
-                    let push = p.spread_px * rng.random_range(0.3..1.0);
-                    let mut vel = [CARRY * speed[0] + push * phi.cos(), CARRY * speed[1] + push * phi.sin()];
-                    let grey = p.grey + rng.random_range(-15.0..15.0);
-                    let phase = [
-                        rng.random_range(0.0..std::f64::consts::TAU),
-                        rng.random_range(0.0..std::f64::consts::TAU),
-                    ];
-                    let angle = rng.random_range(0.0..std::f64::consts::TAU);
-                    let last = (e + p.life_frames).min(frames - 1);
-                    let mut states = vec![ObjectState {
-                        centre,
-                        heading: angle,
-                        scale: r0,
-                    }];
-                    for m in &motions[e..last] {
-                        let b = *states.last().expect("one state");
-                        let ((u, v), rot, div) = camera_similarity(m, b.centre[0], b.centre[1], rows, cols);
-                        states.push(ObjectState {
-                            centre: [b.centre[0] + u + vel[0], b.centre[1] + v + vel[1]],
-                            heading: b.heading + rot,
-                            scale: b.scale * (1.0 + div) * (1.0 + p.growth),
-                        });
-                        vel = [DECAY * vel[0], DECAY * vel[1]];
-                    }
-                    blobs.push(Blob {
-                        first: e,
-                        states,
-                        grey,
-                        phase,
-                        opacity: p.opacity,
-                        life: p.life_frames,
-                    });
                 }
+                _ => [0.0, 0.0],
+            };
+            for _ in 0..n as usize {
+                let across = rng.random_range(-0.4..0.4) * w;
+                let r0 = p.radius * o.width_px * st.scale;
+                let back = half_l + r0;
+                let centre = [
+                    st.centre[0] - back * c - across * s,
+                    st.centre[1] - back * s + across * c,
+                ];
+                let phi = st.heading + std::f64::consts::PI + rng.random_range(-CONE..CONE);
+                let push = p.spread_px * rng.random_range(0.3..1.0);
+                let mut vel = [CARRY * speed[0] + push * phi.cos(), CARRY * speed[1] + push * phi.sin()];
+                let grey = p.grey + rng.random_range(-15.0..15.0);
+                let phase = [
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                ];
+                let angle = rng.random_range(0.0..std::f64::consts::TAU);
+                let last = (e + p.life_frames).min(frames - 1);
+                let mut states = vec![ObjectState {
+                    centre,
+                    heading: angle,
+                    scale: r0,
+                }];
+                for m in &motions[e..last] {
+                    let b = *states.last().expect("one state");
+                    let ((u, v), rot, div) = camera_similarity(m, b.centre[0], b.centre[1], rows, cols);
+                    states.push(ObjectState {
+                        centre: [b.centre[0] + u + vel[0], b.centre[1] + v + vel[1]],
+                        heading: b.heading + rot,
+                        scale: b.scale * (1.0 + div) * (1.0 + p.growth),
+                    });
+                    vel = [DECAY * vel[0], DECAY * vel[1]];
+                }
+                self.blobs.push_back(Blob {
+                    first: e,
+                    states,
+                    grey,
+                    phase,
+                    opacity: p.opacity,
+                    life: p.life_frames,
+                });
             }
         }
-        let mut alive = vec![Vec::new(); frames];
-        for (j, b) in blobs.iter().enumerate() {
-            for a in 0..b.states.len().min(b.life) {
-                alive[b.first + a].push((j, a));
-            }
-        }
-        Plume { blobs, alive }
     }
 
     /// Composites the plume of frame `k` at `(x, y)` over grey level `g` whose dominant layer
@@ -244,8 +277,9 @@ impl Plume {
     #[inline]
     pub(crate) fn composite(&self, k: usize, x: f64, y: f64, g: &mut f32, weight: &mut f32) -> Option<usize> {
         let mut top = None;
-        for &(j, a) in &self.alive[k] {
-            let (alpha, v) = self.blobs[j].sample(a, x, y);
+        for (j, b) in self.blobs.iter().enumerate() {
+            let Some(a) = b.age(k) else { continue };
+            let (alpha, v) = b.sample(a, x, y);
             if alpha > 0.0 {
                 *g += alpha * (v - *g);
                 *weight *= 1.0 - alpha;

@@ -139,6 +139,111 @@ impl FieldGenerator {
     }
 }
 
+/// An unbounded stationary field with a given spectrum, made in tiles (long sequences,
+/// issue 15): tile `(a, b)` is a field of the spectrum on a `2T × 2T` box from its own stream
+/// item, laid over the plane's square `[aT, aT + 2T) × [bT, bT + 2T)`, and the field at an
+/// integer point `(x, y)` is the sum over the four tiles that cover it of
+/// `w(x − aT) w(y − bT) f_ab(x − aT, y − bT)`, with `w(u) = sin(π (u + ½) / 2T)`. Since
+/// `w(u)² + w(u + T)² = 1`, the sum of independent unit-variance tiles has unit variance
+/// everywhere; it is continuous (the windows vanish at the tiles' edges) and its correlation
+/// is the spectrum's up to the tiles' extent (structures larger than `2T` are missing). Any
+/// window of the plane gives the same values where windows overlap.
+pub(crate) struct TiledField {
+    tile: usize,
+    gen: FieldGenerator,
+    window: Vec<f32>,
+}
+
+impl TiledField {
+    /// Tiles of stride `tile` (`T`) for the power spectrum `spectrum(fy, fx)`.
+    pub fn new(tile: usize, spectrum: impl Fn(f64, f64) -> f64) -> Self {
+        let n = 2 * tile;
+        let window = (0..n)
+            .map(|u| (std::f64::consts::PI * (u as f64 + 0.5) / n as f64).sin() as f32)
+            .collect();
+        TiledField {
+            tile,
+            gen: FieldGenerator::new(n, n, spectrum),
+            window,
+        }
+    }
+
+    /// The tile stride `T`.
+    pub fn tile(&self) -> usize {
+        self.tile
+    }
+
+    /// The stream item of tile `(a, b)`: the two indices zigzag-coded into 32 bits each.
+    fn item(a: i64, b: i64) -> u64 {
+        let zz = |v: i64| ((v << 1) ^ (v >> 63)) as u64 & 0xFFFF_FFFF;
+        (zz(a) << 32) | zz(b)
+    }
+
+    /// The field (both parts: two independent fields) at the integer points
+    /// `[x0, x0 + w) × [y0, y0 + h)`, row-major, from the stream `(seed, stream)`.
+    #[cfg(test)]
+    pub fn window(&self, seed: u64, stream: Stream, origin: [i64; 2], w: usize, h: usize) -> Vec<Complex32> {
+        let mut out = vec![Complex32::new(0.0, 0.0); w * h];
+        self.accumulate(seed, stream, origin, w, &mut out, |o, z, k| *o += z * k);
+        out
+    }
+
+    /// The real part alone of [`TiledField::window`] (half the memory).
+    pub fn window_re(&self, seed: u64, stream: Stream, origin: [i64; 2], w: usize, h: usize) -> Vec<f32> {
+        let mut out = vec![0.0f32; w * h];
+        self.accumulate(seed, stream, origin, w, &mut out, |o, z, k| *o += z.re * k);
+        out
+    }
+
+    /// The imaginary part alone of [`TiledField::window`].
+    pub fn window_im(&self, seed: u64, stream: Stream, origin: [i64; 2], w: usize, h: usize) -> Vec<f32> {
+        let mut out = vec![0.0f32; w * h];
+        self.accumulate(seed, stream, origin, w, &mut out, |o, z, k| *o += z.im * k);
+        out
+    }
+
+    /// Adds each tile's windowed field into `out` (`w` wide, `out.len() / w` high, first
+    /// point `origin`), one tile at a time: `add(value, tile sample, weight)`.
+    fn accumulate<T: Send>(
+        &self,
+        seed: u64,
+        stream: Stream,
+        origin: [i64; 2],
+        w: usize,
+        out: &mut [T],
+        add: impl Fn(&mut T, Complex32, f32) + Sync,
+    ) {
+        let h = out.len() / w;
+        let t = self.tile as i64;
+        let n = 2 * self.tile;
+        let [x0, y0] = origin;
+        let mut tmp = Vec::new();
+        // Tiles (a, b) with [aT, aT + 2T) meeting [x0, x0 + w): ⌊x0/T⌋ − 1 ≤ a ≤ ⌊(x0 + w − 1)/T⌋.
+        let (a0, a1) = (x0.div_euclid(t) - 1, (x0 + w as i64 - 1).div_euclid(t));
+        let (b0, b1) = (y0.div_euclid(t) - 1, (y0 + h as i64 - 1).div_euclid(t));
+        for b in b0..=b1 {
+            for a in a0..=a1 {
+                let f = self.gen.sample(seed, stream, Self::item(a, b), &mut tmp);
+                let (tx, ty) = (a * t, b * t);
+                let (cx0, cx1) = (x0.max(tx), (x0 + w as i64).min(tx + n as i64));
+                let (cy0, cy1) = (y0.max(ty), (y0 + h as i64).min(ty + n as i64));
+                out.par_chunks_mut(w)
+                    .enumerate()
+                    .skip((cy0 - y0) as usize)
+                    .take((cy1 - cy0).max(0) as usize)
+                    .for_each(|(r, line)| {
+                        let v = (y0 + r as i64 - ty) as usize;
+                        let wy = self.window[v];
+                        for x in cx0..cx1 {
+                            let u = (x - tx) as usize;
+                            add(&mut line[(x - x0) as usize], f[v * n + u], wy * self.window[u]);
+                        }
+                    });
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,6 +271,34 @@ mod tests {
                 assert!((got.re as f64 - acc.re).abs() < 1e-4 && (got.im as f64 - acc.im).abs() < 1e-4);
             }
         }
+    }
+
+    #[test]
+    fn tiled_fields_have_unit_variance_and_agree_across_windows() {
+        let t = TiledField::new(16, |fy, fx| (-(fx * fx + fy * fy) * 400.0).exp());
+        // The windows' squares sum to one across the two tiles covering each point.
+        for u in 0..16 {
+            let s = t.window[u].powi(2) + t.window[u + 16].powi(2);
+            assert!((s - 1.0).abs() < 1e-6, "{u}: {s}");
+        }
+        let a = t.window(3, Stream::TextureTiles, [-40, 7], 100, 60);
+        let b = t.window(3, Stream::TextureTiles, [-10, 20], 30, 30);
+        // The same points from two windows: the same sums of the same tiles, to f32 rounding
+        // of a different summation order (a few ulps of values of order 1).
+        for r in 0..30 {
+            for c in 0..30 {
+                let (x, y) = (c - 10 + 40, r + 20 - 7);
+                let (p, q) = (a[y as usize * 100 + x as usize], b[r as usize * 30 + c as usize]);
+                assert!((p - q).norm() < 1e-5, "{r},{c}: {p} {q}");
+            }
+        }
+        let big = t.window(5, Stream::TextureTiles, [0, 0], 400, 400);
+        let n = big.len() as f64;
+        let v = big.iter().map(|z| f64::from(z.re).powi(2)).sum::<f64>() / n;
+        // About 160000 / (π·6²) ≈ 1400 independent patches (ℓ ≈ 6 px for this spectrum): a
+        // relative standard deviation of the variance estimate near sqrt(2/1400) ≈ 0.04;
+        // 0.15 is about four of them.
+        assert!((v - 1.0).abs() < 0.15, "{v}");
     }
 
     #[test]

@@ -26,6 +26,15 @@ pub(crate) enum Stream {
     Plume = 7,
     /// The jitter of a camera that follows an object.
     Follow = 8,
+    /// Where an object that replaces one that left enters the view (long sequences; item =
+    /// its id).
+    Spawn = 9,
+    /// The random-field tiles of an unbounded background (long sequences; item = the tile).
+    TextureTiles = 10,
+    /// The shapes of an unbounded background, per cell (long sequences; item = the cell).
+    TextureShapes = 11,
+    /// The tiles of an unbounded frozen-flow tilt screen (long sequences; item = the tile).
+    TiltTiles = 12,
 }
 
 /// SplitMix64's finaliser (Steele, Lea and Flood, "Fast splittable pseudorandom number

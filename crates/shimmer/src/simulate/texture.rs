@@ -18,7 +18,7 @@ use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
 use super::error::{check_positive, check_range, Error};
-use super::random_field::FieldGenerator;
+use super::random_field::{FieldGenerator, TiledField};
 use super::seeds::{self, Stream};
 use crate::core::Image;
 use crate::motion::fast_len;
@@ -79,17 +79,28 @@ fn soft_edge(d: f64, sigma: f64) -> f64 {
     1.0 / (1.0 + (1.702 * d / sigma).exp())
 }
 
-/// A `rows × cols` procedural canvas from the stream `seed`.
-pub(crate) fn procedural(rows: usize, cols: usize, p: &TextureParams, seed: u64) -> Image {
-    let (br, bc) = (fast_len(rows), fast_len(cols));
+/// The random field's power spectrum `(|f|² + f0²)^(-β/2)` times the optics' |OTF|²
+/// `exp(-(2πσ|f|)²)`, as a function of `(fy, fx)` in cycles per pixel.
+fn spectrum(p: &TextureParams) -> impl Fn(f64, f64) -> f64 {
     let f0 = 1.0 / p.largest_px;
     let two_pi_s = 2.0 * std::f64::consts::PI * p.smoothing_px;
     let beta = p.beta;
-    // Power spectrum (|f|² + f0²)^(-β/2) times the optics' |OTF|² = exp(-(2πσ|f|)²).
-    let gen = FieldGenerator::new(br, bc, move |fy, fx| {
+    move |fy, fx| {
         let f2 = fx * fx + fy * fy;
         (f2 + f0 * f0).powf(-beta / 2.0) * (-(two_pi_s * two_pi_s) * f2).exp()
-    });
+    }
+}
+
+/// The texture's random field without bounds, in tiles of stride `tile` ([`TiledField`];
+/// the long sequences' background, [`super::background`]).
+pub(crate) fn field_tiles(tile: usize, p: &TextureParams) -> TiledField {
+    TiledField::new(tile, spectrum(p))
+}
+
+/// A `rows × cols` procedural canvas from the stream `seed`.
+pub(crate) fn procedural(rows: usize, cols: usize, p: &TextureParams, seed: u64) -> Image {
+    let (br, bc) = (fast_len(rows), fast_len(cols));
+    let gen = FieldGenerator::new(br, bc, spectrum(p));
     let field = gen.sample(seed, Stream::Texture, 0, &mut Vec::new());
     let mut canvas = Image::zeros((rows, cols));
     for ((r, c), g) in canvas.indexed_iter_mut() {
@@ -98,10 +109,34 @@ pub(crate) fn procedural(rows: usize, cols: usize, p: &TextureParams, seed: u64)
 
     let mut rng = seeds::rng(seed, Stream::Texture, 1, 0);
     let n = (p.shapes_per_megapixel * (rows * cols) as f64 / 1e6).round() as usize;
-    let (lo, hi) = (p.shape_px[0].ln(), p.shape_px[1].ln());
     for _ in 0..n {
-        let cx = rng.random_range(0.0..cols as f64);
-        let cy = rng.random_range(0.0..rows as f64);
+        Shape::draw(&mut rng, cols as f64, rows as f64, p).paint(&mut canvas, [0, 0], p);
+    }
+    canvas.mapv_inplace(|g| g.clamp(5.0, 250.0));
+    canvas
+}
+
+/// One opaque or translucent rectangle or ellipse of the background (module docs).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Shape {
+    cx: f64,
+    cy: f64,
+    half_a: f64,
+    half_b: f64,
+    cos: f64,
+    sin: f64,
+    ellipse: bool,
+    grey: f32,
+    opacity: f64,
+}
+
+impl Shape {
+    /// Draws a shape centred in `[0, w) × [0, h)` (in the order the simulator has always drawn
+    /// them, so that every background keeps its shapes).
+    pub(crate) fn draw(rng: &mut impl rand::Rng, w: f64, h: f64, p: &TextureParams) -> Self {
+        let (lo, hi) = (p.shape_px[0].ln(), p.shape_px[1].ln());
+        let cx = rng.random_range(0.0..w);
+        let cy = rng.random_range(0.0..h);
         let size = if hi > lo {
             rng.random_range(lo..hi).exp()
         } else {
@@ -113,15 +148,54 @@ pub(crate) fn procedural(rows: usize, cols: usize, p: &TextureParams, seed: u64)
         let ellipse = rng.random_bool(0.5);
         let grey = (p.mean + p.contrast * rng.random_range(-2.5..2.5)).clamp(15.0, 240.0) as f32;
         let opacity = rng.random_range(0.6..1.0);
-        let (ca, sa) = (angle.cos(), angle.sin());
+        Shape {
+            cx,
+            cy,
+            half_a,
+            half_b,
+            cos: angle.cos(),
+            sin: angle.sin(),
+            ellipse,
+            grey,
+            opacity,
+        }
+    }
+
+    /// The shape moved by `(dx, dy)`.
+    pub(crate) fn shifted(mut self, dx: f64, dy: f64) -> Self {
+        self.cx += dx;
+        self.cy += dy;
+        self
+    }
+
+    /// How far from its centre the shape reaches (its soft edge included), pixels, at most.
+    pub(crate) fn max_reach(p: &TextureParams) -> f64 {
+        0.5 * p.shape_px[1] + 3.0 * p.smoothing_px + 1.0
+    }
+
+    /// Paints the shape over `canvas`, whose pixel `(0, 0)` is the plane's integer point
+    /// `origin = (x, y)`.
+    pub(crate) fn paint(&self, canvas: &mut Image, origin: [i64; 2], p: &TextureParams) {
+        let (rows, cols) = canvas.dim();
+        let Shape {
+            cx,
+            cy,
+            half_a,
+            half_b,
+            cos: ca,
+            sin: sa,
+            ellipse,
+            grey,
+            opacity,
+        } = *self;
         let reach = half_a + 3.0 * p.smoothing_px + 1.0;
-        let r0 = (cy - reach).floor().max(0.0) as usize;
-        let r1 = ((cy + reach).ceil() as usize).min(rows.saturating_sub(1));
-        let c0 = (cx - reach).floor().max(0.0) as usize;
-        let c1 = ((cx + reach).ceil() as usize).min(cols.saturating_sub(1));
+        let r0 = ((cy - reach).floor() as i64 - origin[1]).max(0);
+        let r1 = ((cy + reach).ceil() as i64 - origin[1]).min(rows as i64 - 1);
+        let c0 = ((cx - reach).floor() as i64 - origin[0]).max(0);
+        let c1 = ((cx + reach).ceil() as i64 - origin[0]).min(cols as i64 - 1);
         for r in r0..=r1 {
             for c in c0..=c1 {
-                let (dx, dy) = (c as f64 - cx, r as f64 - cy);
+                let (dx, dy) = ((c + origin[0]) as f64 - cx, (r + origin[1]) as f64 - cy);
                 let (u, v) = (dx * ca + dy * sa, -dx * sa + dy * ca);
                 // Signed distance (approximate for the ellipse: exact on its axes).
                 let d = if ellipse {
@@ -133,14 +207,12 @@ pub(crate) fn procedural(rows: usize, cols: usize, p: &TextureParams, seed: u64)
                 };
                 let a = (opacity * soft_edge(d, p.smoothing_px)) as f32;
                 if a > 1e-4 {
-                    let g = &mut canvas[[r, c]];
+                    let g = &mut canvas[[r as usize, c as usize]];
                     *g += a * (grey - *g);
                 }
             }
         }
     }
-    canvas.mapv_inplace(|g| g.clamp(5.0, 250.0));
-    canvas
 }
 
 #[cfg(test)]

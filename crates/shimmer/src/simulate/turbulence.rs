@@ -39,12 +39,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use rayon::prelude::*;
-
 use super::error::{check_positive, check_range, Error};
-use super::interp::{Boundary, Plane};
+use super::interp::{fill_pair, Boundary, Plane};
 use super::noise::NoiseParams;
-use super::random_field::FieldGenerator;
+use super::random_field::{FieldGenerator, TiledField};
 use super::seeds::Stream;
 use crate::motion::fast_len;
 use rustfft::num_complex::Complex32;
@@ -340,7 +338,41 @@ enum Kind {
         wind: [f64; 2],
         origin: [f64; 2],
     },
+    /// Frozen flow whose screen travels farther than the frame's size over the sequence (long
+    /// sequences, or one screen too large): a screen without bounds made in tiles ([`TiledField`]), of which a window
+    /// around the frame's part is held and made anew when the wind carries the frame out of
+    /// it (`room` px to spare on each side).
+    FrozenTiled {
+        field: TiledField,
+        wind: [f64; 2],
+        room: i64,
+        window: Option<ScreenWindow>,
+    },
     Zero,
+}
+
+/// The `rows × cols` part of a frozen-flow screen `(pu, pv)` whose pixel `(0, 0)` lies at the
+/// screen's point `o`, times `sigma` (bicubic, the screen's edge repeated).
+fn screen_part(pu: &Plane, pv: &Plane, o: [f64; 2], rows: usize, cols: usize, sigma: f32) -> (Vec<f32>, Vec<f32>) {
+    fill_pair(rows, cols, |r, c| {
+        let (x, y) = (c as f64 + o[0], r as f64 + o[1]);
+        (
+            pu.bicubic(x, y, Boundary::Clamp) * sigma,
+            pv.bicubic(x, y, Boundary::Clamp) * sigma,
+        )
+    })
+}
+
+/// The part of an unbounded frozen-flow screen held now ([`Kind::FrozenTiled`]).
+struct ScreenWindow {
+    /// Its first integer point.
+    origin: [i64; 2],
+    /// Its width and height.
+    w: usize,
+    h: usize,
+    /// Its two components.
+    u: Vec<f32>,
+    v: Vec<f32>,
 }
 
 impl FieldSequence {
@@ -377,6 +409,28 @@ impl FieldSequence {
                         gen: FieldGenerator::gaussian(br, bc, ell),
                         rho: rho as f32,
                         state: Vec::new(),
+                    }
+                }
+                TemporalModel::FrozenFlow { wind_px }
+                    if {
+                        // Tiles where the screen travels farther than the frame, in a long
+                        // sequence or where one screen would be too large (the simulator before
+                        // issue 15 failed there): a short sequence it could make is made as it was.
+                        let travel = |w: f64| (w.abs() * frames.saturating_sub(1) as f64).ceil() as usize;
+                        let (tx, ty) = (travel(wind_px[0]), travel(wind_px[1]));
+                        let one = fast_len(rows + ty + margin + 4).max(fast_len(cols + tx + margin + 4));
+                        (tx > cols + margin + 4 || ty > rows + margin + 4)
+                            && (frames > super::LONG_SEQUENCE || one > MAX_BOX)
+                    } =>
+                {
+                    // Tiles of stride ≥ 4ℓ, so each tile's box holds eight correlation lengths.
+                    let tile = ((4.0 * ell).ceil() as usize).next_power_of_two().clamp(64, 512);
+                    let a = std::f64::consts::PI * std::f64::consts::PI * ell * ell;
+                    Kind::FrozenTiled {
+                        field: TiledField::new(tile, move |fy, fx| (-a * (fx * fx + fy * fy)).exp()),
+                        wind: wind_px,
+                        room: ((rows + cols) / 8).max(32) as i64,
+                        window: None,
                     }
                 }
                 TemporalModel::FrozenFlow { wind_px } => {
@@ -463,19 +517,57 @@ impl FieldSequence {
                 let pv = Plane::new(screen_v, *box_rows, *box_cols);
                 let ox = origin[0] - wind[0] * k as f64;
                 let oy = origin[1] - wind[1] * k as f64;
-                let mut u = vec![0.0f32; rows * cols];
-                let mut v = vec![0.0f32; rows * cols];
-                u.par_chunks_mut(cols)
-                    .zip(v.par_chunks_mut(cols))
-                    .enumerate()
-                    .for_each(|(r, (lu, lv))| {
-                        for c in 0..cols {
-                            let (x, y) = (c as f64 + ox, r as f64 + oy);
-                            lu[c] = pu.bicubic(x, y, Boundary::Clamp) * sigma;
-                            lv[c] = pv.bicubic(x, y, Boundary::Clamp) * sigma;
-                        }
+                screen_part(&pu, &pv, [ox, oy], rows, cols, sigma)
+            }
+            Kind::FrozenTiled {
+                field,
+                wind,
+                room,
+                window,
+            } => {
+                // Taylor's frozen flow on the unbounded screen: t_k(x) = F(x − w k).
+                let (ox, oy) = (-wind[0] * k as f64, -wind[1] * k as f64);
+                let need = [
+                    ox.floor() as i64 - 1,
+                    oy.floor() as i64 - 1,
+                    ox.floor() as i64 + cols as i64 + 2,
+                    oy.floor() as i64 + rows as i64 + 2,
+                ];
+                let covered = window.as_ref().is_some_and(
+                    |&ScreenWindow {
+                         origin: [x0, y0], w, h, ..
+                     }| {
+                        need[0] >= x0 && need[1] >= y0 && need[2] < x0 + w as i64 && need[3] < y0 + h as i64
+                    },
+                );
+                if !covered {
+                    *window = None;
+                    let origin = [need[0] - *room, need[1] - *room];
+                    let (w, h) = (
+                        (need[2] - need[0] + 1 + 2 * *room) as usize,
+                        (need[3] - need[1] + 1 + 2 * *room) as usize,
+                    );
+                    // One part at a time (each tile drawn twice): half the memory of both.
+                    let re = field.window_re(self.seed, Stream::TiltTiles, origin, w, h);
+                    let im = field.window_im(self.seed, Stream::TiltTiles, origin, w, h);
+                    *window = Some(ScreenWindow {
+                        origin,
+                        w,
+                        h,
+                        u: re,
+                        v: im,
                     });
-                (u, v)
+                }
+                let ScreenWindow {
+                    origin: [x0, y0],
+                    w,
+                    h,
+                    u: su,
+                    v: sv,
+                } = window.as_ref().expect("a window");
+                let pu = Plane::new(su, *h, *w);
+                let pv = Plane::new(sv, *h, *w);
+                screen_part(&pu, &pv, [ox - *x0 as f64, oy - *y0 as f64], rows, cols, sigma)
             }
         }
     }

@@ -266,3 +266,71 @@ impl From<TransformArg> for shimmer::pipeline::TransformChoice {
         }
     }
 }
+
+/// The memory this process may still use, bytes, when it can be told: the least of
+/// `MemAvailable` (`/proc/meminfo`), the cgroup's limit less its use (`memory.max` −
+/// `memory.current`, cgroup v2: a Slurm job's `--mem`, a container's limit) and
+/// `SHIMMER_MEMORY_LIMIT` (bytes, or with a `K`, `M` or `G` suffix, powers of 1024), which a
+/// user sets to keep a run below what the machine has.
+pub fn memory_available() -> anyhow::Result<Option<u64>> {
+    let mut least: Option<u64> = None;
+    let mut take = |v: u64| least = Some(least.map_or(v, |l| l.min(v)));
+    if let Ok(text) = std::env::var("SHIMMER_MEMORY_LIMIT") {
+        take(parse_bytes(&text).ok_or_else(|| {
+            bad_input(format!(
+                "SHIMMER_MEMORY_LIMIT={text:?}: expected bytes, or a number with K, M or G (e.g. 8G)"
+            ))
+        })?);
+    }
+    if let Ok(info) = std::fs::read_to_string("/proc/meminfo") {
+        if let Some(kib) = info
+            .lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        {
+            take(kib * 1024);
+        }
+    }
+    let cg = |f: &str| {
+        std::fs::read_to_string(Path::new("/sys/fs/cgroup").join(f))
+            .ok()
+            .and_then(|t| t.trim().parse::<u64>().ok())
+    };
+    if let (Some(max), Some(current)) = (cg("memory.max"), cg("memory.current")) {
+        take(max.saturating_sub(current));
+    }
+    Ok(least)
+}
+
+/// `123`, `64K`, `512M`, `8G` (powers of 1024; `k`, `m`, `g` too, and a trailing `B`).
+fn parse_bytes(text: &str) -> Option<u64> {
+    let t = text.trim().trim_end_matches(['B', 'b']);
+    let (num, unit) = match t.char_indices().last()? {
+        (i, c) if c.is_ascii_alphabetic() => (&t[..i], c.to_ascii_uppercase()),
+        _ => (t, ' '),
+    };
+    let scale: u64 = match unit {
+        ' ' => 1,
+        'K' => 1 << 10,
+        'M' => 1 << 20,
+        'G' => 1 << 30,
+        _ => return None,
+    };
+    let v: f64 = num.trim().parse().ok()?;
+    (v.is_finite() && v >= 0.0).then_some((v * scale as f64) as u64)
+}
+
+#[cfg(test)]
+mod memory_tests {
+    #[test]
+    fn sizes_parse_in_powers_of_1024() {
+        use super::parse_bytes;
+        assert_eq!(parse_bytes("123"), Some(123));
+        assert_eq!(parse_bytes("64K"), Some(65_536));
+        assert_eq!(parse_bytes("1.5g"), Some(1_610_612_736));
+        assert_eq!(parse_bytes("512MB"), Some(536_870_912));
+        for bad in ["", "G", "-1G", "8T", "lots"] {
+            assert_eq!(parse_bytes(bad), None, "{bad}");
+        }
+    }
+}

@@ -95,6 +95,10 @@ pub struct Args {
     /// each window): same input and parameters required; a finished run is left as it is.
     #[arg(long, conflicts_with_all = ["shard", "print_config"])]
     pub resume: bool,
+    /// Run even when the memory the run needs (estimated from the frame size and the window)
+    /// exceeds what is available (MemAvailable, the cgroup's limit, SHIMMER_MEMORY_LIMIT).
+    #[arg(long)]
+    pub no_memory_check: bool,
 }
 
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
@@ -628,6 +632,9 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     pipeline
         .check(seq.len(), seq.dim())
         .map_err(|e| bad_input(format!("{}: {e}", input.display())))?;
+    if !args.no_memory_check {
+        check_memory(&pipeline, &input, seq.len(), seq.dim())?;
+    }
     if args.masks && cfg.stream.window_for(Some(seq.len() - 1)) != Some(seq.len() - 1) {
         return Err(bad_input(format!(
             "{}: --masks needs the whole clip in one window, but its {} fields exceed --window {} (raise it, or 0 for \
@@ -877,4 +884,32 @@ impl Latency {
             },
         })
     }
+}
+
+/// Refuses, before any work, a run whose estimated peak memory
+/// ([`Pipeline::memory_estimate`]) exceeds what is available
+/// ([`crate::common::memory_available`]), with the estimate and the ways out in the message.
+fn check_memory(pipeline: &Pipeline, input: &Path, frames: usize, (h, w): (usize, usize)) -> anyhow::Result<()> {
+    let (Some(need), Some(have)) = (
+        pipeline.memory_estimate(Some(frames), (h, w)),
+        crate::common::memory_available()?,
+    ) else {
+        return Ok(());
+    };
+    if need <= have {
+        return Ok(());
+    }
+    let gib = |b: u64| b as f64 / f64::from(1u32 << 30);
+    let window = pipeline.config().stream.window;
+    let held = match window {
+        0 => format!("the whole clip ({} fields) in one window", frames - 1),
+        w => format!("windows of {} fields", w.min(frames - 1)),
+    };
+    Err(bad_input(format!(
+        "{}: {w}×{h} frames in {held} need about {:.2} GiB, but {:.2} GiB is available: use a smaller --window, \
+         fewer pixels (--scale, --crop), or --no-memory-check to run anyway",
+        input.display(),
+        gib(need),
+        gib(have)
+    )))
 }

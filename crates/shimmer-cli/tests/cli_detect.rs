@@ -204,3 +204,64 @@ fn detect_bad_inputs_exit_2_before_writing() {
     assert_bad_input(&out, &["frames", "decomposition", "time axis has 5 samples"]);
     assert!(!run.exists(), "nothing may be written for bad input");
 }
+
+#[test]
+fn a_run_that_would_not_fit_in_memory_is_refused_before_the_work() {
+    use shimmer::pipeline::{Pipeline, PipelineConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    simulate_tiny(&sim);
+    let frames = sim.join("frames");
+    let n = std::fs::read_dir(&frames).unwrap().count();
+    let first = image::open(frames.join("000001.png")).unwrap();
+    let dim = (first.height() as usize, first.width() as usize);
+    // The estimates of the whole clip in one window and of windows of 8 fields; a limit
+    // between them refuses the first and lets the second run (the way out the message gives).
+    let estimate = |window: usize| {
+        let mut cfg = PipelineConfig::default();
+        (cfg.stream.window, cfg.stream.overlap) = (window, 2);
+        Pipeline::new(cfg).unwrap().memory_estimate(Some(n), dim).unwrap()
+    };
+    let (whole, windowed) = (estimate(0), estimate(8));
+    assert!(windowed < whole, "{windowed} {whole}");
+    let limit = ((whole + windowed) / 2).to_string();
+    let run = |extra: &[&str], out: &str| {
+        Command::new(env!("CARGO_BIN_EXE_shimmer"))
+            .args(["detect", frames.to_str().unwrap(), "--no-report", "-q", "--out"])
+            .arg(dir.path().join(out))
+            .args(extra)
+            .env("SHIMMER_MEMORY_LIMIT", &limit)
+            .output()
+            .unwrap()
+    };
+    let refused = run(&["--window", "0"], "whole");
+    assert_bad_input(
+        &refused,
+        &[
+            "frames",
+            "whole clip",
+            "GiB",
+            "--window",
+            "--scale",
+            "--no-memory-check",
+        ],
+    );
+    assert!(!dir.path().join("whole").exists(), "refused before anything is written");
+    // The ways out: smaller windows, or the check off.
+    for (extra, out) in [
+        (&["--window", "8", "--overlap", "2"][..], "windowed"),
+        (&["--window", "0", "--no-memory-check"][..], "forced"),
+    ] {
+        let o = run(extra, out);
+        assert!(o.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(dir.path().join(out).join("tracks.txt").is_file());
+    }
+    // A limit that is not a size is named.
+    let bad = Command::new(env!("CARGO_BIN_EXE_shimmer"))
+        .args(["detect", frames.to_str().unwrap(), "-q", "--out"])
+        .arg(dir.path().join("bad"))
+        .env("SHIMMER_MEMORY_LIMIT", "lots")
+        .output()
+        .unwrap();
+    assert_bad_input(&bad, &["SHIMMER_MEMORY_LIMIT", "lots"]);
+}

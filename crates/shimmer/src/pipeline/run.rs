@@ -56,6 +56,13 @@ pub enum Error {
 /// outlier test and the temporal decomposition to mean anything.
 pub const MIN_FRAMES: usize = 3;
 
+/// Peak memory per pixel of each field a run holds at once, bytes ([`Pipeline::memory_estimate`]):
+/// the flow, camera, compensated, cartoon and texture planes (complex `f32`), the transform's
+/// coefficients and the frames. Measured with `/usr/bin/time -v` on the street clip's left half
+/// (413 × 178): 475 MiB streamed in windows of 64 fields (106 bytes per pixel and field held)
+/// and 2,051 MiB for the whole 296-field clip in one window (99 bytes), `bench/README.md`.
+pub const BYTES_PER_PIXEL_FIELD: u64 = 106;
+
 /// A pipeline with validated parameters, ready to run on sequences.
 #[derive(Debug, Clone)]
 pub struct Pipeline {
@@ -109,6 +116,17 @@ impl Pipeline {
         }
         flow::check_frame_size(w, h)?;
         self.check_fields((frames - 1, h, w))
+    }
+
+    /// About how many bytes a run of `frames` frames of `h × w` holds at its peak (`None`:
+    /// a stream of unknown length): [`BYTES_PER_PIXEL_FIELD`] for each pixel of the fields
+    /// it holds at once, a window's (`W` fields, or the whole clip when it is shorter or
+    /// `[stream] window` is 0) plus the detector's `integrate` fields. `None` when that is
+    /// unbounded (a whole-clip stream of unknown length).
+    pub fn memory_estimate(&self, frames: Option<usize>, (h, w): (usize, usize)) -> Option<u64> {
+        let fields = self.config.stream.window_for(frames.map(|f| f.saturating_sub(1)))?;
+        let held = (fields + self.config.detect.integrate) as u64;
+        Some(BYTES_PER_PIXEL_FIELD * held * h as u64 * w as u64)
     }
 
     /// [`Pipeline::check`] for a flow volume of `(T, H, W)`: stages 2 to 6, the

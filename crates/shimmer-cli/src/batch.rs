@@ -7,10 +7,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
-use sha2::{Digest, Sha256};
 use shimmer::io::run_record::{RunRecord, ShardRecord, ShardUnit};
 use shimmer::io::{write_bytes_atomic, Sequence};
-use shimmer::pipeline::{share_range, Pipeline, PipelineConfig, ShardSpec};
+use shimmer::pipeline::{share_range, PipelineConfig, ShardSpec};
 
 use crate::common::{bad_input, Context};
 use crate::eval::{read_manifest, CaseResult, Source};
@@ -43,16 +42,12 @@ pub struct Args {
 /// Hex SHA-256 of a file's bytes.
 fn sha256_of(path: &Path) -> anyhow::Result<String> {
     let bytes = std::fs::read(path).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
-    Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+    Ok(shimmer::io::run_record::sha256_hex(&bytes))
 }
 
 pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let cases = read_manifest(&args.manifest)?;
-    let cfg = match &args.config {
-        Some(p) => crate::detect::read_config(p)?,
-        None => PipelineConfig::default(),
-    };
-    let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    let (cfg, pipeline) = crate::detect::pipeline_from(args.config.as_deref())?;
     let own = share_range(cases.len(), args.shard).map_err(|e| {
         bad_input(format!(
             "{}: {} case(s), --shard {}: {e}",

@@ -101,6 +101,17 @@ pub struct Args {
     pub no_memory_check: bool,
 }
 
+/// The configuration at `path` (the defaults without one) and its validated pipeline: what
+/// `eval` and `batch` run every case of a manifest with.
+pub fn pipeline_from(path: Option<&Path>) -> anyhow::Result<(PipelineConfig, Pipeline)> {
+    let cfg = match path {
+        Some(p) => read_config(p)?,
+        None => PipelineConfig::default(),
+    };
+    let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    Ok((cfg, pipeline))
+}
+
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
 pub fn read_config(path: &Path) -> anyhow::Result<PipelineConfig> {
     let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;

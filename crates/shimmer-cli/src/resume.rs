@@ -22,7 +22,6 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use sha2::{Digest, Sha256};
 use shimmer::io::run_record::RunRecord;
 use shimmer::pipeline::{StreamCheckpoint, StreamUpdate};
 
@@ -51,10 +50,7 @@ pub fn identity(record: &RunRecord, read: &str) -> String {
         .map(|i| (i.files, i.bytes, i.sha256.as_str()))
         .collect();
     let text = serde_json::to_string(&(inputs, &record.parameters, read)).expect("plain data");
-    Sha256::digest(text.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    shimmer::io::run_record::sha256_hex(text.as_bytes())
 }
 
 /// An unfinished run to continue.

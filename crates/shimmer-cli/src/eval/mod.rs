@@ -11,7 +11,6 @@ use std::time::Instant;
 use anyhow::Context as _;
 use ndarray::Array2;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use shimmer::core::{FlowVolume, Image, NoProgress};
 use shimmer::io::mot::{track_rows, write_mot, MotFile, MotRow};
 use shimmer::io::{read_label_folder, write_bytes_atomic, Sequence};
@@ -227,10 +226,7 @@ fn peak_memory_mib() -> Option<f64> {
 /// The flow cache's file for a case: SHA-256 of the frames' key and the flow parameters.
 fn cache_file(dir: &Path, key: &serde_json::Value, cfg: &PipelineConfig) -> anyhow::Result<PathBuf> {
     let text = serde_json::to_string(&serde_json::json!({ "frames": key, "flow": cfg.flow, "version": 1 }))?;
-    let hash: String = Sha256::digest(text.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let hash = shimmer::io::run_record::sha256_hex(text.as_bytes());
     Ok(dir.join(format!("{hash}.flowvol")))
 }
 
@@ -413,11 +409,7 @@ pub(crate) fn run_case(
 
 pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let cases = read_manifest(&args.manifest)?;
-    let cfg = match &args.config {
-        Some(p) => crate::detect::read_config(p)?,
-        None => PipelineConfig::default(),
-    };
-    let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    let (cfg, pipeline) = crate::detect::pipeline_from(args.config.as_deref())?;
     for (flag, v) in [
         ("--fail-below", args.fail_below),
         ("--fail-case-below", args.fail_case_below),

@@ -58,7 +58,7 @@ impl InputFingerprint {
             path: path.to_path_buf(),
             files: files.len(),
             bytes,
-            sha256: digest.iter().map(|b| format!("{b:02x}")).collect(),
+            sha256: hex(&digest),
         })
     }
 }
@@ -224,6 +224,16 @@ impl RunRecord {
             reason: format!("not a shimmer run record: {e}"),
         })
     }
+}
+
+/// `bytes` as lowercase hex.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The hex SHA-256 of `data` (run identities, cache keys, manifest fingerprints).
+pub fn sha256_hex(data: &[u8]) -> String {
+    hex(&Sha256::digest(data))
 }
 
 #[cfg(test)]

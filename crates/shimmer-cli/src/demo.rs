@@ -85,6 +85,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             shard_filter: None,
             checkpoints: None,
             resume: None,
+            observer: None,
         },
     )?;
 

@@ -41,18 +41,8 @@ pub struct Args {
     pub out: Option<PathBuf>,
     #[command(flatten)]
     pub read: InputArgs,
-    /// Optical-flow method (overrides the config file).
-    #[arg(long, value_enum)]
-    pub flow: Option<crate::flow::Method>,
-    /// Camera-motion model (overrides the config file).
-    #[arg(long, value_enum)]
-    pub camera: Option<CameraArg>,
-    /// Decomposition frame (overrides the config file).
-    #[arg(long, value_enum)]
-    pub transform: Option<TransformArg>,
-    /// A TOML file with any of the parameters `--print-config` shows.
-    #[arg(long, value_name = "FILE.toml")]
-    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
     /// Print every parameter with its default, as a TOML file, and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -70,13 +60,6 @@ pub struct Args {
     /// window (`--window`).
     #[arg(long)]
     pub masks: bool,
-    /// Fields per temporal window of the decomposition (overrides `stream.window`; 0: the
-    /// whole clip in one window, memory then grows with the clip).
-    #[arg(long, value_name = "N")]
-    pub window: Option<usize>,
-    /// Fields shared by consecutive windows (overrides `stream.overlap`).
-    #[arg(long, value_name = "N")]
-    pub overlap: Option<usize>,
     /// Also write one JSON line per frame as it becomes final (frame, time, detections,
     /// tracks with id, box, velocity, score) to FILE, or to standard output with `-`.
     #[arg(long, value_name = "FILE|-")]
@@ -118,28 +101,55 @@ pub fn read_config(path: &Path) -> anyhow::Result<PipelineConfig> {
     toml::from_str(&text).map_err(|e| bad_input(format!("{}: {}", path.display(), e.to_string().replace('\n', " "))))
 }
 
-/// The configuration from `--config` and the flags that override it.
-fn config_of(args: &Args) -> anyhow::Result<PipelineConfig> {
-    let mut cfg = match &args.config {
-        Some(p) => read_config(p)?,
-        None => PipelineConfig::default(),
-    };
-    if let Some(f) = args.flow {
-        cfg.flow.method = f.into();
+/// The flags that choose the pipeline's parameters: `detect`'s, which `watch` shares so
+/// that both run the same pipeline on the same flags.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PipelineArgs {
+    /// Optical-flow method (overrides the config file).
+    #[arg(long, value_enum)]
+    pub flow: Option<crate::flow::Method>,
+    /// Camera-motion model (overrides the config file).
+    #[arg(long, value_enum)]
+    pub camera: Option<CameraArg>,
+    /// Decomposition frame (overrides the config file).
+    #[arg(long, value_enum)]
+    pub transform: Option<TransformArg>,
+    /// A TOML file with any of the parameters `--print-config` shows.
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Fields per temporal window of the decomposition (overrides `stream.window`; 0: the
+    /// whole clip in one window, memory then grows with the clip).
+    #[arg(long, value_name = "N")]
+    pub window: Option<usize>,
+    /// Fields shared by consecutive windows (overrides `stream.overlap`).
+    #[arg(long, value_name = "N")]
+    pub overlap: Option<usize>,
+}
+
+impl PipelineArgs {
+    /// The configuration from `--config` and the flags that override it.
+    pub fn config(&self) -> anyhow::Result<PipelineConfig> {
+        let mut cfg = match &self.config {
+            Some(p) => read_config(p)?,
+            None => PipelineConfig::default(),
+        };
+        if let Some(f) = self.flow {
+            cfg.flow.method = f.into();
+        }
+        if let Some(c) = self.camera {
+            cfg.camera.model = c.into();
+        }
+        if let Some(t) = self.transform {
+            cfg.decompose.transform = t.into();
+        }
+        if let Some(w) = self.window {
+            cfg.stream.window = w;
+        }
+        if let Some(o) = self.overlap {
+            cfg.stream.overlap = o;
+        }
+        Ok(cfg)
     }
-    if let Some(c) = args.camera {
-        cfg.camera.model = c.into();
-    }
-    if let Some(t) = args.transform {
-        cfg.decompose.transform = t.into();
-    }
-    if let Some(w) = args.window {
-        cfg.stream.window = w;
-    }
-    if let Some(o) = args.overlap {
-        cfg.stream.overlap = o;
-    }
-    Ok(cfg)
 }
 
 /// Reads ground truth and checks that its frames lie inside the input's `frames` frames.
@@ -290,6 +300,14 @@ pub struct Outputs<'a> {
     pub checkpoints: Option<&'a str>,
     /// The unfinished run to continue (its checkpoint's frame is the first of `Frames`).
     pub resume: Option<&'a crate::resume::Resume>,
+    /// Told of every update once it is written (`shimmer watch --out`).
+    pub observer: Option<&'a dyn Observer>,
+}
+
+/// Follows a detection run from outside ([`Outputs::observer`]).
+pub trait Observer {
+    /// `update` was written; `frames_in` frames have been read.
+    fn update(&self, update: &StreamUpdate, frames_in: usize);
 }
 
 /// The frames a detection run reads, as they come.
@@ -321,6 +339,20 @@ pub struct Summary {
 
 /// Set by Ctrl+C (SIGINT or SIGTERM) during a detection run.
 static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Makes Ctrl+C (SIGINT or SIGTERM) set the flag [`stop_requested`] reads, once per process
+/// (a second handler cannot be installed; `watch` and `detect_frames` share this one).
+pub fn catch_stop() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst));
+    });
+}
+
+/// Whether Ctrl+C was pressed since [`catch_stop`] (or the start of the last detection run).
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::SeqCst)
+}
 
 /// Everything `detect` does after opening its input, shared with `demo`: streams the frames
 /// through the pipeline, writes the growing outputs as results become final (and `run.json`
@@ -391,7 +423,7 @@ pub fn detect_frames(
     let mut checkpoint_seconds = 0.0;
     let mut windows_saved = stream.windows();
     let mut sample_frames: Vec<Image> = Vec::new();
-    let _ = ctrlc::set_handler(|| STOP.store(true, Ordering::SeqCst));
+    catch_stop();
     STOP.store(false, Ordering::SeqCst);
     let bar = ctx.progress();
     bar.0.set_style(
@@ -416,6 +448,9 @@ pub fn detect_frames(
                       done: usize|
      -> anyhow::Result<()> {
         live.write(&u)?;
+        if let Some(o) = outputs.observer {
+            o.update(&u, done);
+        }
         if let Some(j) = journal.as_mut() {
             j.append(&u)?;
         }
@@ -601,7 +636,7 @@ fn write_stages(dir: &Path, stages: &[FieldStages]) -> anyhow::Result<()> {
 }
 
 pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
-    let cfg = config_of(&args)?;
+    let cfg = args.pipeline.config()?;
     if args.print_config {
         print!(
             "{}",
@@ -734,6 +769,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             jsonl: args.jsonl.as_deref(),
             checkpoints: shard.is_none().then_some(identity.as_str()),
             resume: resume.as_ref(),
+            observer: None,
         },
     )?;
     finish_run(&summary, eval.as_ref(), &dir);
@@ -791,6 +827,7 @@ fn run_stdin(
             shard_filter: None,
             checkpoints: None,
             resume: None,
+            observer: None,
         },
     )?;
     finish_run(&summary, eval.as_ref(), &dir);
@@ -900,7 +937,7 @@ impl Latency {
 /// Refuses, before any work, a run whose estimated peak memory
 /// ([`Pipeline::memory_estimate`]) exceeds what is available
 /// ([`crate::common::memory_available`]), with the estimate and the ways out in the message.
-fn check_memory(pipeline: &Pipeline, input: &Path, frames: usize, (h, w): (usize, usize)) -> anyhow::Result<()> {
+pub fn check_memory(pipeline: &Pipeline, input: &Path, frames: usize, (h, w): (usize, usize)) -> anyhow::Result<()> {
     let (Some(need), Some(have)) = (
         pipeline.memory_estimate(Some(frames), (h, w)),
         crate::common::memory_available()?,

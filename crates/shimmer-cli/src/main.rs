@@ -18,10 +18,12 @@ mod flow;
 mod flow_error;
 mod info;
 mod live;
+mod loopback;
 mod merge;
 mod report;
 mod resume;
 mod shard;
+mod watch;
 
 use std::process::ExitCode;
 
@@ -41,6 +43,7 @@ Examples:
   shimmer detect long.mp4 --shard 2/8 --out s/2  one shard of a long video (a cluster task)
   shimmer merge s/* --out merged/                join the shards into one run
   shimmer annotate clip/ --out gt.txt            make ground truth in a browser
+  shimmer watch clip.mp4                         the pipeline live in a browser
   shimmer flow clip/ --out run --color           optical flow (TV-L1) with colour pictures
   shimmer flow-error --truth gt.flo run/flow/000001.flo   endpoint and angular error
   shimmer simulate scene --preset courtyard1 --out sim/c1
@@ -106,6 +109,10 @@ enum Command {
     /// split the rest into cartoon (coherent motion) and texture (turbulence).
     #[command(after_help = decompose::EXAMPLES)]
     Decompose(decompose::Args),
+    /// Watch the pipeline live in a browser: annotated frames, tracks, frames per second and
+    /// latency, from a clip, a video or a camera's stream on standard input.
+    #[command(after_help = watch::EXAMPLES)]
+    Watch(watch::Args),
 }
 
 fn main() -> ExitCode {
@@ -126,6 +133,7 @@ fn main() -> ExitCode {
         Command::Info(args) => info::run(&ctx, args),
         Command::Simulate(args) => simulate::run(&ctx, args),
         Command::Decompose(args) => decompose::run(&ctx, args),
+        Command::Watch(args) => watch::run(&ctx, args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

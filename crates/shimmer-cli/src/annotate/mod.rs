@@ -164,17 +164,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let meta = KeysFile::describe(&seq);
     let ann = load(ctx, &args, &seq, &meta, &keys_path)?;
 
-    let addr = format!("127.0.0.1:{}", args.port.unwrap_or(0));
-    let server = tiny_http::Server::http(&addr).map_err(|e| match args.port {
-        Some(p) => bad_input(format!("--port {p}: cannot listen on {addr}: {e}")),
-        None => anyhow::anyhow!("cannot listen on {addr}: {e}"),
-    })?;
-    let port = server
-        .server_addr()
-        .to_ip()
-        .map(|a| a.port())
-        .context("the server has no IP address")?;
-    let server = Arc::new(server);
+    let crate::loopback::Loopback { server, port, hosts } = crate::loopback::Loopback::listen(args.port)?;
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -189,7 +179,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         keys_path: keys_path.clone(),
         keys_meta: meta,
         state: Mutex::new((ann, 0)),
-        hosts: vec![format!("127.0.0.1:{port}"), format!("localhost:{port}")],
+        hosts,
         cache: server::FrameCache::default(),
     });
     let url = format!("http://127.0.0.1:{port}/");

@@ -23,17 +23,17 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::io::{Cursor, Read};
-use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::Duration;
 
 use image::{ImageBuffer, ImageFormat, Luma};
 use serde::Serialize;
 use shimmer::io::mot::{write_mot, MotFile};
 use shimmer::io::{write_bytes_atomic, Sequence};
-use tiny_http::{Header, Method, Request, Response, Server};
+use tiny_http::{Method, Request, Server};
+
+use crate::loopback::{error, header_value, json, refuse_foreign, reply, reply_cached, Reply};
 
 use super::model::{parse_save, Annotations, TrackDoc, DEFAULT_BOX};
 use super::KeysFile;
@@ -100,89 +100,20 @@ struct State<'a> {
 
 /// Runs `workers` threads answering requests until `stop` is set; returns when all are done.
 pub fn serve(app: Arc<App>, server: Arc<Server>, workers: usize, stop: Arc<AtomicBool>) {
-    let handles: Vec<_> = (0..workers)
-        .map(|_| {
-            let (app, server, stop) = (app.clone(), server.clone(), stop.clone());
-            std::thread::spawn(move || {
-                while !stop.load(Ordering::SeqCst) {
-                    match server.recv_timeout(Duration::from_millis(200)) {
-                        Ok(Some(req)) => {
-                            // A client that hangs up before the answer is no concern of ours.
-                            // `handle` answers a panicking route with 500; should answering
-                            // itself panic, the request is dropped (tiny_http then sends 500)
-                            // and this worker still goes on.
-                            let _ = catch_unwind(AssertUnwindSafe(|| handle(&app, req)));
-                        }
-                        Ok(None) => {}
-                        Err(_) => break,
-                    }
-                }
-            })
-        })
-        .collect();
-    for h in handles {
-        let _ = h.join();
-    }
-}
-
-type Reply = Response<Cursor<Vec<u8>>>;
-
-fn header(name: &str, value: &str) -> Header {
-    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("ASCII header")
-}
-
-fn reply(status: u16, content_type: &str, body: Vec<u8>) -> Reply {
-    reply_cached(status, content_type, body, "no-store")
-}
-
-fn reply_cached(status: u16, content_type: &str, body: Vec<u8>, cache: &str) -> Reply {
-    Response::from_data(body)
-        .with_status_code(status)
-        .with_header(header("Content-Type", content_type))
-        .with_header(header("Cache-Control", cache))
-        .with_header(header("X-Content-Type-Options", "nosniff"))
-        .with_header(header(
-            "Content-Security-Policy",
-            "default-src 'self'; img-src 'self' blob:; frame-ancestors 'none'",
-        ))
-}
-
-fn json<T: Serialize>(status: u16, v: &T) -> Reply {
-    reply(status, "application/json", serde_json::to_vec(v).expect("serialisable"))
-}
-
-fn error(status: u16, msg: impl Into<String>) -> Reply {
-    json(status, &serde_json::json!({ "error": msg.into() }))
-}
-
-fn header_value<'a>(req: &'a Request, name: &str) -> Option<&'a str> {
-    req.headers()
-        .iter()
-        .find(|h| h.field.as_str().as_str().eq_ignore_ascii_case(name))
-        .map(|h| h.value.as_str())
+    crate::loopback::serve(server, workers, stop, move |req| {
+        let _ = handle(&app, req);
+    });
 }
 
 /// Answers one request. A route that panics (a bug) is answered 500, and nothing it did
 /// outlives it: see the module docs.
-fn handle(app: &App, mut req: Request) -> std::io::Result<()> {
-    let resp = catch_unwind(AssertUnwindSafe(|| route(app, &mut req))).unwrap_or_else(|_| {
-        error(
-            500,
-            "internal error while answering this request (a bug in shimmer); the server goes on",
-        )
-    });
-    req.respond(resp)
+fn handle(app: &App, req: Request) -> std::io::Result<()> {
+    crate::loopback::answer(req, |req| route(app, req))
 }
 
 fn route(app: &App, req: &mut Request) -> Reply {
-    let host_ok = header_value(req, "Host").is_some_and(|h| app.hosts.iter().any(|a| a == h));
-    let origin_ok = header_value(req, "Origin")
-        .is_none_or(|o| app.hosts.iter().any(|a| o.strip_prefix("http://") == Some(a.as_str())));
-    if !host_ok || !origin_ok {
-        return error(
-            403,
-            "requests must come from this server's own page (Host/Origin mismatch)",
-        );
+    if let Some(refused) = refuse_foreign(req, &app.hosts) {
+        return refused;
     }
     let path = req.url().split(['?', '#']).next().unwrap_or("").to_string();
     let method = req.method().clone();

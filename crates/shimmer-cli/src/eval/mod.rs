@@ -85,7 +85,10 @@ pub struct CaseResult {
     pub kind: Kind,
     /// Frames × height × width processed.
     pub shape: [usize; 3],
-    /// Every score (objects cases) or the boxes per frame (still cases).
+    /// Every score (objects cases) or the boxes per frame (still cases). A score without a
+    /// value (PPV of a case that reported nothing: NaN) is written as JSON `null` and read
+    /// back as NaN.
+    #[serde(deserialize_with = "scores_with_nan")]
     pub scores: BTreeMap<String, f64>,
     pub tracks: usize,
     pub detections: usize,
@@ -98,6 +101,12 @@ pub struct CaseResult {
     /// Whether the flow came from the cache.
     pub flow_cached: bool,
     pub source: serde_json::Value,
+}
+
+/// Reads [`CaseResult::scores`], `null` (how serde_json writes NaN) as NaN.
+fn scores_with_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, f64>, D::Error> {
+    let raw: BTreeMap<String, Option<f64>> = Deserialize::deserialize(d)?;
+    Ok(raw.into_iter().map(|(k, v)| (k, v.unwrap_or(f64::NAN))).collect())
 }
 
 /// A case's frames with its truth boxes and masks.

@@ -7,7 +7,7 @@ use ndarray::{Array2, ArrayView2, ArrayView3, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::regions::{hysteresis, mask_to_array, regions, Morphology};
+use super::regions::{hysteresis, labelled_regions, mask_to_array, Morphology};
 use super::threshold::{robust_thresholds, thresholds, FieldStats, Statistics, Threshold};
 use super::{DetectParams, Error};
 use crate::core::{Complex, Detection, FlowVolume, RegionFlow};
@@ -118,16 +118,26 @@ impl Detector {
         magnitude: ArrayView2<'_, f32>,
         threshold: &Threshold,
     ) -> Result<(Array2<u32>, Vec<crate::core::BBox>), Error> {
-        let mask = self.cleaned(magnitude, threshold)?;
-        let boxes = regions(&mask, magnitude, &[]).into_iter().map(|r| r.bbox).collect();
-        let labels = imageproc::region_labelling::connected_components(
-            &mask,
-            imageproc::region_labelling::Connectivity::Eight,
-            image::Luma([0u8]),
-        );
-        let (h, w) = magnitude.dim();
-        let labels = Array2::from_shape_vec((h, w), labels.into_raw()).expect("w × h labels");
-        Ok((labels, boxes))
+        let labels = components(&self.cleaned(magnitude, threshold)?);
+        Ok(labelled(&[&labels], magnitude.dim()))
+    }
+
+    /// [`Detector::region_labels`] of a field detected from two scales
+    /// ([`Detector::detect_scales`]): with refinement and `single` (the field's own magnitude
+    /// and threshold), the regions of both refined masks, numbered in the order the
+    /// detections come (the field's own regions first).
+    pub fn scale_labels(
+        &self,
+        integrated: (ArrayView2<'_, f32>, &Threshold),
+        single: Option<(ArrayView2<'_, f32>, &Threshold)>,
+    ) -> Result<(Array2<u32>, Vec<crate::core::BBox>), Error> {
+        match single.filter(|_| self.refines()) {
+            None => self.region_labels(integrated.0, integrated.1),
+            Some(single) => {
+                let (sharp, rest) = self.refined_labels(integrated, single)?;
+                Ok(labelled(&[&sharp, &rest], integrated.0.dim()))
+            }
+        }
     }
 
     /// The detections of one field `frame` given its threshold; with `motion` (that field's
@@ -139,12 +149,25 @@ impl Detector {
         threshold: &Threshold,
         motion: Option<(ArrayView2<'_, Complex>, ArrayView2<'_, Complex>)>,
     ) -> Result<Vec<Detection>, Error> {
-        let mask = self.cleaned(magnitude, threshold)?;
+        let labels = components(&self.cleaned(magnitude, threshold)?);
+        Ok(self.detections_in(frame, &labels, magnitude, threshold, motion))
+    }
+
+    /// The detections of the regions of a label image ([`labelled_regions`]), their peaks
+    /// read from `magnitude` (scored against `threshold`) and their region flows from `motion`.
+    fn detections_in(
+        &self,
+        frame: usize,
+        labels: &[u32],
+        magnitude: ArrayView2<'_, f32>,
+        threshold: &Threshold,
+        motion: Option<(ArrayView2<'_, Complex>, ArrayView2<'_, Complex>)>,
+    ) -> Vec<Detection> {
         // T_i > 0 whenever the mask holds a pixel (magnitudes are ≥ 0 and one exceeds T_i);
         // the floor only guards the division.
         let t = threshold.value.max(f64::MIN_POSITIVE);
         let planes: Vec<ArrayView2<'_, Complex>> = motion.into_iter().flat_map(|(v, m)| [v, m]).collect();
-        Ok(regions(&mask, magnitude, &planes)
+        labelled_regions(labels, magnitude, &planes)
             .into_iter()
             .filter(|r| r.area >= self.params.min_area)
             .map(|r| Detection {
@@ -158,7 +181,101 @@ impl Detector {
                     camera: r.means[1],
                 }),
             })
-            .collect())
+            .collect()
+    }
+
+    /// Whether detection refines integrated regions by the field's own (see
+    /// [`DetectParams::refine`]): integration on and refinement asked for.
+    pub fn refines(&self) -> bool {
+        self.params.integrate > 1 && self.params.refine
+    }
+
+    /// The two label images of a refined detection ([`DetectParams::refine`]), numbered as
+    /// [`labelled_regions`] wants them: the regions of the field's own cleaned mask (`single`,
+    /// those of at least `min_area` pixels) that touch the integrated mask, grouped by the
+    /// integrated region they touch (one that touches several goes with the first in label
+    /// order), and the integrated regions that none of those touches.
+    fn refined_labels(
+        &self,
+        integrated: (ArrayView2<'_, f32>, &Threshold),
+        single: (ArrayView2<'_, f32>, &Threshold),
+    ) -> Result<(Vec<u32>, Vec<u32>), Error> {
+        let wide = components(&self.cleaned(integrated.0, integrated.1)?);
+        let own = components(&drop_small(&self.cleaned(single.0, single.1)?, self.params.min_area));
+        let count = |l: &[u32]| l.iter().copied().max().unwrap_or(0) as usize + 1;
+        // Each own region's integrated region: the smallest label it touches, 0 for none.
+        let mut key = vec![0u32; count(&own)];
+        for (&o, &w) in own.iter().zip(&wide) {
+            if o != 0 && w != 0 && (key[o as usize] == 0 || w < key[o as usize]) {
+                key[o as usize] = w;
+            }
+        }
+        // Grouped and renumbered in the raster order of each group's first pixel.
+        let mut group = vec![0u32; count(&wide)];
+        let mut next = 0u32;
+        let sharp: Vec<u32> = own
+            .iter()
+            .map(|&o| match key[o as usize] {
+                0 => 0,
+                k => {
+                    if group[k as usize] == 0 {
+                        next += 1;
+                        group[k as usize] = next;
+                    }
+                    group[k as usize]
+                }
+            })
+            .collect();
+        let mut touched = vec![false; group.len()];
+        for (&s, &w) in sharp.iter().zip(&wide) {
+            touched[w as usize] |= s != 0 && w != 0;
+        }
+        let mut renumber = vec![0u32; group.len()];
+        let mut next = 0u32;
+        let rest = wide
+            .iter()
+            .map(|&w| {
+                if w == 0 || touched[w as usize] {
+                    return 0;
+                }
+                if renumber[w as usize] == 0 {
+                    next += 1;
+                    renumber[w as usize] = next;
+                }
+                renumber[w as usize]
+            })
+            .collect();
+        Ok((sharp, rest))
+    }
+
+    /// The detections of one field from its two scales: with [`Detector::refines`] and
+    /// `single` given, the refined detection ([`DetectParams::refine`]; the field's own
+    /// regions first, scored and measured on `single`, then the integrated regions left,
+    /// on `integrated`), otherwise [`Detector::detect_field`] on `integrated`.
+    pub(super) fn detect_scales(
+        &self,
+        frame: usize,
+        integrated: Scale<'_>,
+        single: Option<Scale<'_>>,
+    ) -> Result<Vec<Detection>, Error> {
+        match single.filter(|_| self.refines()) {
+            None => self.detect_field(frame, integrated.magnitude, integrated.threshold, integrated.motion),
+            Some(single) => {
+                let (sharp, rest) = self.refined_labels(
+                    (integrated.magnitude, integrated.threshold),
+                    (single.magnitude, single.threshold),
+                )?;
+                let mut out = self.detections_in(frame, &sharp, single.magnitude, single.threshold, single.motion);
+                out.extend(self.detections_in(
+                    frame,
+                    &rest,
+                    integrated.magnitude,
+                    integrated.threshold,
+                    integrated.motion,
+                ));
+                Ok(out)
+            }
+        }
     }
 
     /// The magnitudes field `i` of `flows` is detected on: `|Ṽ_i|`, or with
@@ -249,28 +366,13 @@ impl Detector {
                 }
             }
         }
-        let magnitude = |i: usize| self.view_magnitude(flows, i);
-        // The robust statistics need every field's magnitudes at once: they are computed once
-        // and kept for the statistics and the detection. The paper's need only each field's
-        // summary: each field's magnitudes are made where they are used and dropped.
-        let kept: Option<Vec<Array2<f32>>> = match self.params.statistics {
-            Statistics::Robust => Some((0..len).into_par_iter().map(magnitude).collect()),
-            Statistics::Paper => None,
-        };
-        let field = |i: usize| match &kept {
-            Some(m) => Cow::Borrowed(&m[i]),
-            None => Cow::Owned(magnitude(i)),
-        };
-        let stats = (0..len)
-            .into_par_iter()
-            .map(|i| FieldStats::of(i, field(i).view()))
-            .collect::<Result<Vec<_>, _>>()?;
-        let th = match &kept {
-            None => thresholds(&stats, self.params.window, self.params.k),
-            Some(mags) => {
-                let views: Vec<ArrayView2<'_, f32>> = mags.iter().map(|m| m.view()).collect();
-                robust_thresholds(&views, &stats, self.params.window, self.params.k)
-            }
+        // The field's own magnitudes `|Ṽ_i|`, for the refinement.
+        let own = |i: usize| flows.index_axis(Axis(0), i).mapv(|z| z.norm());
+        let integrated = self.scale_thresholds(len, |i| self.view_magnitude(flows, i))?;
+        let single = if self.refines() {
+            Some(self.scale_thresholds(len, own)?)
+        } else {
+            None
         };
         let per_field = (0..len)
             .into_par_iter()
@@ -278,22 +380,84 @@ impl Detector {
                 // Region flows over the same fields as the magnitudes: with integration, the
                 // windowed means of the optical and camera flows.
                 let means = motion.and_then(|m| Some((self.field_mean(m.image, i)?, self.field_mean(m.camera, i)?)));
+                let field_motion = motion.map(|m| {
+                    (
+                        m.image.index_axis_move(Axis(0), i),
+                        m.camera.index_axis_move(Axis(0), i),
+                    )
+                });
                 let planes = match &means {
                     Some((v, c)) => Some((v.view(), c.view())),
-                    None => motion.map(|m| {
-                        (
-                            m.image.index_axis_move(Axis(0), i),
-                            m.camera.index_axis_move(Axis(0), i),
-                        )
-                    }),
+                    None => field_motion,
                 };
-                self.detect_field(i, field(i).view(), &th[i], planes)
+                let wide = integrated.field(i, |i| self.view_magnitude(flows, i));
+                let sharp = single.as_ref().map(|s| (s.field(i, own), &s.thresholds[i]));
+                self.detect_scales(
+                    i,
+                    Scale {
+                        magnitude: wide.view(),
+                        threshold: &integrated.thresholds[i],
+                        motion: planes,
+                    },
+                    sharp.as_ref().map(|(m, t)| Scale {
+                        magnitude: m.view(),
+                        threshold: t,
+                        motion: field_motion,
+                    }),
+                )
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(VolumeDetections {
             detections: per_field.into_iter().flatten().collect(),
-            thresholds: th,
+            thresholds: integrated.thresholds,
         })
+    }
+
+    /// The thresholds of `len` fields whose magnitudes `magnitude(i)` makes. The robust
+    /// statistics need every field's magnitudes at once: they are computed once and kept for
+    /// the statistics and the detection. The paper's need only each field's summary: each
+    /// field's magnitudes are made where they are used and dropped.
+    fn scale_thresholds(
+        &self,
+        len: usize,
+        magnitude: impl Fn(usize) -> Array2<f32> + Sync,
+    ) -> Result<ScaleThresholds, Error> {
+        let kept: Option<Vec<Array2<f32>>> = match self.params.statistics {
+            Statistics::Robust => Some((0..len).into_par_iter().map(&magnitude).collect()),
+            Statistics::Paper => None,
+        };
+        let scale = ScaleThresholds {
+            kept,
+            thresholds: Vec::new(),
+        };
+        let stats = (0..len)
+            .into_par_iter()
+            .map(|i| FieldStats::of(i, scale.field(i, &magnitude).view()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let thresholds = match &scale.kept {
+            None => thresholds(&stats, self.params.window, self.params.k),
+            Some(mags) => {
+                let views: Vec<ArrayView2<'_, f32>> = mags.iter().map(|m| m.view()).collect();
+                robust_thresholds(&views, &stats, self.params.window, self.params.k)
+            }
+        };
+        Ok(ScaleThresholds { thresholds, ..scale })
+    }
+}
+
+/// The thresholds of one scale of a volume, with its magnitudes where the statistics kept them.
+struct ScaleThresholds {
+    kept: Option<Vec<Array2<f32>>>,
+    thresholds: Vec<Threshold>,
+}
+
+impl ScaleThresholds {
+    /// Field `i`'s magnitudes: kept, or made by `magnitude`.
+    fn field(&self, i: usize, magnitude: impl Fn(usize) -> Array2<f32>) -> Cow<'_, Array2<f32>> {
+        match &self.kept {
+            Some(m) => Cow::Borrowed(&m[i]),
+            None => Cow::Owned(magnitude(i)),
+        }
     }
 }
 
@@ -309,6 +473,64 @@ pub(super) fn mean_of<'a>(mut planes: impl Iterator<Item = ArrayView2<'a, Comple
     let n = n as f32;
     sum.mapv_inplace(|z| z / n);
     sum
+}
+
+/// One scale of a field given to [`Detector::detect_scales`]: the magnitudes detection runs
+/// on, their threshold and the flows the region flows are measured on.
+#[derive(Clone, Copy)]
+pub(super) struct Scale<'a> {
+    pub magnitude: ArrayView2<'a, f32>,
+    pub threshold: &'a Threshold,
+    pub motion: Option<(ArrayView2<'a, Complex>, ArrayView2<'a, Complex>)>,
+}
+
+/// The 0/255 mask without its 8-connected regions of fewer than `min_area` pixels.
+fn drop_small(mask: &image::GrayImage, min_area: usize) -> image::GrayImage {
+    use imageproc::region_labelling::{connected_components, Connectivity};
+    let labels = connected_components(mask, Connectivity::Eight, image::Luma([0u8]));
+    let mut area = vec![0usize; 1];
+    for &l in labels.as_raw() {
+        let l = l as usize;
+        if l >= area.len() {
+            area.resize(l + 1, 0);
+        }
+        area[l] += 1;
+    }
+    let kept = labels
+        .as_raw()
+        .iter()
+        .map(|&l| if l != 0 && area[l as usize] >= min_area { 255 } else { 0 })
+        .collect();
+    image::GrayImage::from_raw(mask.width(), mask.height(), kept).expect("same size as the mask")
+}
+
+/// The 8-connected components of a 0/255 mask, numbered `1 …` in the raster order of their
+/// first pixel (0 outside), as a raster-order label image.
+fn components(mask: &image::GrayImage) -> Vec<u32> {
+    imageproc::region_labelling::connected_components(
+        mask,
+        imageproc::region_labelling::Connectivity::Eight,
+        image::Luma([0u8]),
+    )
+    .into_raw()
+}
+
+/// One label image and the boxes of its regions from label images of disjoint regions
+/// (each numbered as [`labelled_regions`] wants), numbered image by image.
+fn labelled(parts: &[&[u32]], (h, w): (usize, usize)) -> (Array2<u32>, Vec<crate::core::BBox>) {
+    let zeros = Array2::<f32>::zeros((h, w));
+    let mut out = Array2::<u32>::zeros((h, w));
+    let mut boxes = Vec::new();
+    for labels in parts {
+        let offset = boxes.len() as u32;
+        boxes.extend(labelled_regions(labels, zeros.view(), &[]).into_iter().map(|r| r.bbox));
+        for (o, &l) in out.iter_mut().zip(labels.iter()) {
+            if l != 0 {
+                *o = l + offset;
+            }
+        }
+    }
+    (out, boxes)
 }
 
 /// Detections on a flow volume with the given parameters ([`Detector::detect_flows`]).

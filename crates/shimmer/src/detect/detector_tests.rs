@@ -16,6 +16,15 @@ impl Lcg {
     }
 }
 
+/// The default parameters with each field detected on its own magnitude (the paper's
+/// detector, `integrate = 1`): most tests here are of the per-field stages.
+fn per_field() -> DetectParams {
+    DetectParams {
+        integrate: 1,
+        ..DetectParams::default()
+    }
+}
+
 const T: usize = 8;
 const H: usize = 64;
 const W: usize = 96;
@@ -46,7 +55,7 @@ fn synthetic() -> Array3<f32> {
 #[test]
 fn finds_the_moving_blob_and_drops_small_regions() {
     let vol = synthetic();
-    let out = Detector::new(DetectParams::default())
+    let out = Detector::new(per_field())
         .unwrap()
         .detect_magnitudes(vol.view())
         .unwrap();
@@ -71,7 +80,7 @@ fn flow_volumes_give_the_same_detections_as_their_magnitudes() {
     let mag = synthetic();
     // u = m, v = 0: |u + i·v| = m exactly, so both paths see the same numbers.
     let flows = FlowVolume::from_complex(mag.mapv(|m| Complex::new(m, 0.0)));
-    let params = DetectParams::default();
+    let params = per_field();
     let a = detect_volume(&flows, &params).unwrap();
     let b = Detector::new(params).unwrap().detect_magnitudes(mag.view()).unwrap();
     assert_eq!(a, b);
@@ -85,7 +94,7 @@ fn results_do_not_depend_on_the_number_of_threads() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| detect_volume(&flows, &DetectParams::default()).unwrap())
+            .install(|| detect_volume(&flows, &per_field()).unwrap())
     };
     assert_eq!(run(1), run(3));
 }
@@ -95,7 +104,7 @@ fn still_fields_give_nothing() {
     // Zero flow: T = 0 and nothing exceeds it. Constant flow: σ = 0, T = 𝔐, nothing exceeds.
     for value in [0.0f32, 1.5] {
         let vol = Array3::from_elem((4, 16, 16), value);
-        let out = Detector::new(DetectParams::default())
+        let out = Detector::new(per_field())
             .unwrap()
             .detect_magnitudes(vol.view())
             .unwrap();
@@ -106,10 +115,7 @@ fn still_fields_give_nothing() {
             .all(|t| t.value == f64::from(value) && t.std == 0.0));
     }
     let empty = FlowVolume::zeros(0, 8, 8);
-    assert!(detect_volume(&empty, &DetectParams::default())
-        .unwrap()
-        .detections
-        .is_empty());
+    assert!(detect_volume(&empty, &per_field()).unwrap().detections.is_empty());
 }
 
 #[test]
@@ -129,7 +135,7 @@ fn the_window_starts_short_and_follows_a_change_of_background() {
             open_radius: 0,
             close_radius: 0,
             statistics: Statistics::Paper,
-            ..DetectParams::default()
+            ..per_field()
         };
         Detector::new(p).unwrap().detect_magnitudes(vol.view()).unwrap()
     };
@@ -150,7 +156,7 @@ fn the_window_starts_short_and_follows_a_change_of_background() {
 fn bad_input_is_an_error() {
     let mut vol = synthetic();
     vol[[5, 3, 7]] = f32::INFINITY;
-    let e = Detector::new(DetectParams::default())
+    let e = Detector::new(per_field())
         .unwrap()
         .detect_magnitudes(vol.view())
         .unwrap_err();
@@ -160,7 +166,7 @@ fn bad_input_is_an_error() {
     );
     let e = Detector::new(DetectParams {
         k: f64::NAN,
-        ..DetectParams::default()
+        ..per_field()
     })
     .unwrap_err();
     assert!(e.to_string().starts_with("detection parameter k = NaN"));
@@ -189,7 +195,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
         let p = DetectParams {
             grow_k,
             statistics: Statistics::Paper,
-            ..DetectParams::default()
+            ..per_field()
         };
         Detector::new(p).unwrap().detect_magnitudes(vol.view()).unwrap()
     };
@@ -202,7 +208,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
     // ≈ 1.2, and the whole square is one detection at k = 5 without any growing.
     let robust = Detector::new(DetectParams {
         grow_k: 5.0,
-        ..DetectParams::default()
+        ..per_field()
     })
     .unwrap()
     .detect_magnitudes(vol.view())
@@ -215,7 +221,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
         k: 2.5,
         grow_k: 2.5,
         statistics: Statistics::Paper,
-        ..DetectParams::default()
+        ..per_field()
     })
     .unwrap()
     .detect_magnitudes(vol.view())
@@ -226,7 +232,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
         k: 2.5,
         grow_k: 1.0,
         statistics: Statistics::Paper,
-        ..DetectParams::default()
+        ..per_field()
     })
     .unwrap()
     .detect_magnitudes(vol.view())
@@ -250,7 +256,7 @@ fn hysteresis_recovers_objects_too_large_for_the_threshold() {
         k: 2.5,
         grow_k: 1.0,
         statistics: Statistics::Paper,
-        ..DetectParams::default()
+        ..per_field()
     };
     assert_eq!(
         Detector::new(p)
@@ -277,8 +283,8 @@ fn detections_carry_their_region_flows() {
         image: &image,
         camera: &camera,
     };
-    let with = detect_volume_with(&flows, motion, &DetectParams::default()).unwrap();
-    let without = detect_volume(&flows, &DetectParams::default()).unwrap();
+    let with = detect_volume_with(&flows, motion, &per_field()).unwrap();
+    let without = detect_volume(&flows, &per_field()).unwrap();
     assert_eq!(with.detections.len(), T);
     for (a, b) in with.detections.iter().zip(&without.detections) {
         assert_eq!(b.flow, None);
@@ -301,7 +307,7 @@ fn detections_carry_their_region_flows() {
             image: &image,
             camera: &short,
         },
-        &DetectParams::default(),
+        &per_field(),
     )
     .unwrap_err();
     assert_eq!(
@@ -351,10 +357,7 @@ fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
     // growing and closing add a pixel or two at the edges).
     let t = 12;
     let vol = flickering(t);
-    let plain = Detector::new(DetectParams::default())
-        .unwrap()
-        .detect_flows(&vol)
-        .unwrap();
+    let plain = Detector::new(per_field()).unwrap().detect_flows(&vol).unwrap();
     let on_object = |d: &Detection| (d.centroid.1 - 32.0).abs() < 6.0;
     assert!(
         plain.detections.iter().filter(|d| on_object(d)).count() == 0,
@@ -363,7 +366,7 @@ fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
     );
     let params = DetectParams {
         integrate: 5,
-        ..DetectParams::default()
+        ..per_field()
     };
     let integrated = Detector::new(params).unwrap().detect_flows(&vol).unwrap();
     for i in 3..t {
@@ -379,7 +382,131 @@ fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
     // An even window has no centre.
     let even = DetectParams {
         integrate: 4,
-        ..DetectParams::default()
+        ..per_field()
     };
     assert!(Detector::new(even).unwrap_err().to_string().contains("integrate = 4"));
+}
+
+/// `t` fields of faint noise (each component in ±0.25 px/frame) with an 8 × 8 square of flow
+/// (3, 0) px/frame at rows 28–35 that moves 3 px to the right per field (from col 10), and the
+/// same volume as the optical flow (the camera flow zero), for region flows.
+fn fast_square(t: usize) -> FlowVolume {
+    let mut rng = Lcg(5);
+    let mut vol = FlowVolume::zeros(t, H, W);
+    let planes = vol.as_complex_mut();
+    for i in 0..t {
+        let c0 = 10 + 3 * i;
+        for r in 0..H {
+            for c in 0..W {
+                let mut z = Complex::new(0.5 * rng.next() - 0.25, 0.5 * rng.next() - 0.25);
+                if (28..36).contains(&r) && (c0..c0 + 8).contains(&c) {
+                    z += Complex::new(3.0, 0.0);
+                }
+                planes[[i, r, c]] = z;
+            }
+        }
+    }
+    vol
+}
+
+#[test]
+fn refinement_keeps_a_fast_objects_own_box_where_integration_smears_it() {
+    // Integrating 9 fields smears the square over its path: about 8 + 3·8 = 32 px wide in
+    // the middle fields (less at the clip's ends, where fewer fields are pooled). The square
+    // clears the threshold in its own field (3 px against noise ≤ 0.36 px), so refinement
+    // replaces the smear by the field's own region: 8 px wide, or 10 with the grown edge
+    // (growing into 𝔐 + 3σ and closing add at most a pixel a side), centred on the square
+    // within 1 px, with the square's own region flow (3, 0) within the noise's mean over 64
+    // pixels (≤ 0.25 px).
+    let t = 12;
+    let vol = fast_square(t);
+    let zero = FlowVolume::zeros(t, H, W);
+    let motion = MotionVolumes {
+        image: &vol,
+        camera: &zero,
+    };
+    let run = |refine: bool| {
+        let params = DetectParams {
+            integrate: 9,
+            refine,
+            ..per_field()
+        };
+        Detector::new(params)
+            .unwrap()
+            .detect_flows_with(&vol, Some(motion))
+            .unwrap()
+    };
+    let smeared = run(false);
+    let refined = run(true);
+    for i in 4..t - 4 {
+        let field = |v: &VolumeDetections| -> Vec<Detection> {
+            v.detections.iter().filter(|d| d.frame == i).cloned().collect()
+        };
+        let (s, r) = (field(&smeared), field(&refined));
+        assert_eq!(s.len(), 1, "field {i}: {s:#?}");
+        assert_eq!(r.len(), 1, "field {i}: {r:#?}");
+        assert!(
+            s[0].bbox.width >= 24.0,
+            "field {i}: integration alone smears, {:?}",
+            s[0].bbox
+        );
+        assert!(r[0].bbox.width <= 10.0, "field {i}: {:?}", r[0].bbox);
+        let cx = 10.0 + 3.0 * i as f64 + 4.0;
+        assert!((r[0].centroid.0 - cx).abs() <= 1.0, "field {i}: {:?}", r[0].centroid);
+        let flow = r[0].flow.unwrap().image;
+        assert!(
+            (flow.0 - 3.0).abs() <= 0.25 && flow.1.abs() <= 0.25,
+            "field {i}: {flow:?}"
+        );
+    }
+    // Without integration refinement has nothing to refine: the paper's detector.
+    let plain = |refine: bool| {
+        Detector::new(DetectParams { refine, ..per_field() })
+            .unwrap()
+            .detect_flows(&vol)
+            .unwrap()
+    };
+    assert_eq!(plain(true), plain(false));
+}
+
+#[test]
+fn refinement_drops_a_fields_own_region_that_integration_does_not_confirm() {
+    // A 6 × 6 patch of flow (1.2, 0) px/frame in one field only (field 6 of 13, rows 10–15,
+    // cols 60–65): in its own field it clears the threshold (median + 5·1.4826·MAD of the
+    // noise's magnitudes, 0.57 px), so the paper's per-field detector reports it; the mean
+    // over 9 fields holds a ninth of it (0.13 px) plus the noise's mean, under the integrated
+    // threshold (0.24 px; the noise's mean over 9 fields is about 0.06 px), so integration does not confirm it and refinement drops it.
+    // The fast square is found in field 6 either way.
+    let t = 13;
+    let mut vol = fast_square(t);
+    {
+        let planes = vol.as_complex_mut();
+        for r in 10..16 {
+            for c in 60..66 {
+                planes[[6, r, c]] += Complex::new(1.2, 0.0);
+            }
+        }
+    }
+    let on_patch = |d: &&Detection| d.frame == 6 && d.bbox.contains(62.5, 12.5);
+    let plain = Detector::new(per_field()).unwrap().detect_flows(&vol).unwrap();
+    assert_eq!(
+        plain.detections.iter().filter(on_patch).count(),
+        1,
+        "{:#?}",
+        plain.detections
+    );
+    let refined = Detector::new(DetectParams {
+        integrate: 9,
+        ..per_field()
+    })
+    .unwrap()
+    .detect_flows(&vol)
+    .unwrap();
+    assert_eq!(
+        refined.detections.iter().filter(on_patch).count(),
+        0,
+        "{:#?}",
+        refined.detections
+    );
+    assert_eq!(refined.detections.iter().filter(|d| d.frame == 6).count(), 1);
 }

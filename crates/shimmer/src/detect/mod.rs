@@ -91,11 +91,26 @@ pub struct DetectParams {
     /// object moving `s` px per field is smeared by about `s·integrate` px along its path.
     /// Each detection's region flows ([`crate::core::RegionFlow`]) are then measured on the
     /// same windowed means of the optical and camera flows. Odd, ≥ 1; 1 is the paper's
-    /// detector. Default 1 for now. On the tune split 15 (with `filter.travel = 6`) is best
-    /// (`docs/choices.md`: tune mean F1 0.547 with 1, 0.573 with 5, 0.601 with 9, 0.775 with
-    /// 15, 0.718 with 21; `eval/integrate.toml`), but it loses the short test clips (the
-    /// 24-frame `tiny` preset), so the default changes once those are settled (issue 14).
+    /// detector. Default 15, chosen on the tune split with [`DetectParams::refine`] and
+    /// `filter.travel = 6` (`docs/choices.md`, "Issue 14: temporal integration with
+    /// refinement": tune mean F1 0.548 with 1, 0.757 with 15; without refinement 15 scores
+    /// 0.778 but lets 0.92 track boxes per frame through on the still airport clip, and
+    /// smears boxes: MOTA 0.07 against 0.30). A field's detections wait for the `integrate/2`
+    /// fields after it.
     pub integrate: usize,
+    /// Refinement of integrated regions (ours, issue 14), with `integrate > 1`: each field is
+    /// also thresholded on its own magnitude `|Ṽ_i|` (its own `𝔐_i + k·σ_i`, the same
+    /// cleaning, regions of at least `min_area` pixels); those of its own regions that touch
+    /// an integrated region replace every integrated region they touch, and the integrated
+    /// regions that no such region touches are kept as they are. An object strong enough to
+    /// clear the threshold in its own field keeps its own box (integration smears an object
+    /// moving `s` px per field over about `s·integrate` px, and merges two objects that cross)
+    /// and its own region flow; a weak object only integration finds keeps the integrated
+    /// region; a region of the field's own that integration does not confirm (turbulence that
+    /// changes direction from field to field) is dropped. Default true. Detections come in
+    /// that order: the field's own regions, then the integrated ones, each in the raster order
+    /// of its regions' first pixels.
+    pub refine: bool,
 }
 
 impl Default for DetectParams {
@@ -108,7 +123,8 @@ impl Default for DetectParams {
             min_area: 10,
             grow_k: 3.0,
             statistics: Statistics::Robust,
-            integrate: 1,
+            integrate: 15,
+            refine: true,
         }
     }
 }

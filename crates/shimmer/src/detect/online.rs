@@ -13,7 +13,7 @@ use std::collections::VecDeque;
 use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
-use super::detector::mean_of;
+use super::detector::{mean_of, Scale};
 use super::threshold::{pooled_threshold, robust_pooled_threshold, FieldStats, Statistics, Threshold};
 use super::{DetectParams, Detector, Error};
 use crate::core::{Complex, Detection};
@@ -50,6 +50,9 @@ pub struct OnlineDetector {
     held_from: usize,
     /// Magnitudes and summaries of the last fields detected, oldest first, up to `w`.
     past: VecDeque<(Array2<f32>, FieldStats)>,
+    /// The same for the fields' own magnitudes `|Ṽ_i|`, with refinement
+    /// ([`DetectParams::refine`]); empty without.
+    past_own: VecDeque<(Array2<f32>, FieldStats)>,
     /// Fields pushed so far.
     pushed: usize,
     /// Fields decided so far.
@@ -67,6 +70,7 @@ impl OnlineDetector {
         self.held.put(out);
         self.held_from.put(out);
         self.past.put(out);
+        self.past_own.put(out);
         self.pushed.put(out);
         self.decided.put(out);
     }
@@ -78,6 +82,7 @@ impl OnlineDetector {
         det.held = Bin::get(d)?;
         det.held_from = Bin::get(d)?;
         det.past = Bin::get(d)?;
+        det.past_own = Bin::get(d)?;
         det.pushed = Bin::get(d)?;
         det.decided = Bin::get(d)?;
         if det.held_from + det.held.len() != det.pushed || det.decided > det.pushed {
@@ -98,7 +103,7 @@ impl OnlineDetector {
         self.held
             .iter()
             .all(|f| f.on.dim() == d && f.motion.as_ref().is_none_or(|(v, m)| v.dim() == d && m.dim() == d))
-            && self.past.iter().all(|(m, _)| m.dim() == d)
+            && self.past.iter().chain(&self.past_own).all(|(m, _)| m.dim() == d)
     }
 
     /// A detector for a stream of fields; fails on parameters out of range.
@@ -108,6 +113,7 @@ impl OnlineDetector {
             held: VecDeque::new(),
             held_from: 0,
             past: VecDeque::new(),
+            past_own: VecDeque::new(),
             pushed: 0,
             decided: 0,
         })
@@ -165,22 +171,25 @@ impl OnlineDetector {
             .zip(first..ready)
             .map(|(m, i)| FieldStats::of(i, m.view()))
             .collect::<Result<Vec<_>, _>>()?;
-        // Thresholds in order: each pools the `w − 1` fields before it.
-        let window = params.window;
-        let mut thresholds = Vec::with_capacity(ready - first);
-        {
-            let mut pool: Vec<(ArrayView2<'_, f32>, FieldStats)> =
-                self.past.iter().map(|(m, s)| (m.view(), *s)).collect();
-            for (m, s) in magnitudes.iter().zip(&stats) {
-                pool.push((m.view(), *s));
-                let from = pool.len().saturating_sub(window);
-                let (mags, sts): (Vec<_>, Vec<_>) = pool[from..].iter().cloned().unzip();
-                thresholds.push(match params.statistics {
-                    Statistics::Paper => pooled_threshold(&sts, params.k),
-                    Statistics::Robust => robust_pooled_threshold(&mags, &sts, params.k),
-                });
-            }
-        }
+        let thresholds = pool_thresholds(&self.past, &magnitudes, &stats, &params);
+        // With refinement, the fields' own magnitudes and thresholds too.
+        let own: Option<(Vec<Array2<f32>>, Vec<FieldStats>)> = if self.detector.refines() {
+            let mags: Vec<Array2<f32>> = (first..ready)
+                .into_par_iter()
+                .map(|i| at(i).on.mapv(|z| z.norm()))
+                .collect();
+            let sts = mags
+                .par_iter()
+                .zip(first..ready)
+                .map(|(m, i)| FieldStats::of(i, m.view()))
+                .collect::<Result<Vec<_>, _>>()?;
+            Some((mags, sts))
+        } else {
+            None
+        };
+        let own_thresholds = own
+            .as_ref()
+            .map(|(m, s)| pool_thresholds(&self.past_own, m, s, &params));
         let out = (first..ready)
             .into_par_iter()
             .map(|i| {
@@ -208,9 +217,20 @@ impl OnlineDetector {
                     Some((v, c)) => Some((v.view(), c.view())),
                     None => field.motion.as_ref().map(|(v, m)| (v.view(), m.view())),
                 };
-                let detections = self
-                    .detector
-                    .detect_field(i, magnitudes[k].view(), &thresholds[k], planes)?;
+                let field_motion = field.motion.as_ref().map(|(v, m)| (v.view(), m.view()));
+                let detections = self.detector.detect_scales(
+                    i,
+                    Scale {
+                        magnitude: magnitudes[k].view(),
+                        threshold: &thresholds[k],
+                        motion: planes,
+                    },
+                    own.as_ref().zip(own_thresholds.as_ref()).map(|((m, _), t)| Scale {
+                        magnitude: m[k].view(),
+                        threshold: &t[k],
+                        motion: field_motion,
+                    }),
+                )?;
                 let peak = field.on.iter().map(|z| z.norm()).fold(0.0, f32::max);
                 Ok(FieldDetections {
                     field: i,
@@ -222,11 +242,9 @@ impl OnlineDetector {
             .collect::<Result<Vec<_>, Error>>()?;
         // Keep the last `w − 1` magnitudes for the thresholds to come, and the fields that a
         // later field's integration still pools.
-        for (m, s) in magnitudes.into_iter().zip(stats) {
-            self.past.push_back((m, s));
-            if self.past.len() > window.saturating_sub(1) {
-                self.past.pop_front();
-            }
+        keep_past(&mut self.past, magnitudes.into_iter().zip(stats), params.window);
+        if let Some((m, s)) = own {
+            keep_past(&mut self.past_own, m.into_iter().zip(s), params.window);
         }
         self.decided = ready;
         let keep_from = ready.saturating_sub(half);
@@ -235,6 +253,42 @@ impl OnlineDetector {
             self.held_from += 1;
         }
         Ok(out)
+    }
+}
+
+/// The thresholds of fields in order: each pools the `w − 1` fields before it, those of
+/// `past` first.
+fn pool_thresholds(
+    past: &VecDeque<(Array2<f32>, FieldStats)>,
+    magnitudes: &[Array2<f32>],
+    stats: &[FieldStats],
+    params: &DetectParams,
+) -> Vec<Threshold> {
+    let mut out = Vec::with_capacity(magnitudes.len());
+    let mut pool: Vec<(ArrayView2<'_, f32>, FieldStats)> = past.iter().map(|(m, s)| (m.view(), *s)).collect();
+    for (m, s) in magnitudes.iter().zip(stats) {
+        pool.push((m.view(), *s));
+        let from = pool.len().saturating_sub(params.window);
+        let (mags, sts): (Vec<_>, Vec<_>) = pool[from..].iter().cloned().unzip();
+        out.push(match params.statistics {
+            Statistics::Paper => pooled_threshold(&sts, params.k),
+            Statistics::Robust => robust_pooled_threshold(&mags, &sts, params.k),
+        });
+    }
+    out
+}
+
+/// Keeps the last `w − 1` magnitudes for the thresholds to come.
+fn keep_past(
+    past: &mut VecDeque<(Array2<f32>, FieldStats)>,
+    new: impl Iterator<Item = (Array2<f32>, FieldStats)>,
+    window: usize,
+) {
+    for entry in new {
+        past.push_back(entry);
+        if past.len() > window.saturating_sub(1) {
+            past.pop_front();
+        }
     }
 }
 

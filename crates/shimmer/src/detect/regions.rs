@@ -126,6 +126,18 @@ pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>, planes: &[ArrayView2<
         "mask and planes differ in size"
     );
     let labels = connected_components(mask, Connectivity::Eight, Luma([0u8]));
+    labelled_regions(labels.as_raw(), mag, planes)
+}
+
+/// The regions of a label image (`H × W` in raster order, 0 outside, regions numbered `1 …`
+/// in the raster order of their first pixel), as [`regions`] makes them from a mask's
+/// 8-connected components; a region need not be connected.
+///
+/// # Panics
+/// If `labels`, `mag` and `planes` differ in size, or the labels are not numbered so.
+pub fn labelled_regions(labels: &[u32], mag: ArrayView2<'_, f32>, planes: &[ArrayView2<'_, Complex>]) -> Vec<Region> {
+    let (h, w) = mag.dim();
+    assert_eq!(labels.len(), h * w, "labels and magnitudes differ in size");
     struct Acc {
         area: usize,
         sx: f64,
@@ -139,7 +151,7 @@ pub fn regions(mask: &GrayImage, mag: ArrayView2<'_, f32>, planes: &[ArrayView2<
     }
     let mut acc: Vec<Acc> = Vec::new();
     // imageproc numbers labels 1, 2, … in raster order of first appearance.
-    for (r, row) in labels.as_raw().chunks_exact(w.max(1)).enumerate() {
+    for (r, row) in labels.chunks_exact(w.max(1)).enumerate() {
         for (c, &l) in row.iter().enumerate() {
             if l == 0 {
                 continue;

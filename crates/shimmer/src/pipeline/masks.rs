@@ -27,6 +27,21 @@ pub fn track_masks(out: &PipelineOutput, params: &DetectParams) -> Result<Vec<Ar
             states[s.frame].push((id, s.bbox));
         }
     }
+    // With refinement the fields were also thresholded on their own magnitudes: their
+    // thresholds are those the detector makes on the volume without integration (the same
+    // pooled statistics, streamed or not).
+    let own = |k: usize| on.as_complex().index_axis(ndarray::Axis(0), k).mapv(|z| z.norm());
+    let own_thresholds = if detector.refines() {
+        let single = Detector::new(DetectParams {
+            integrate: 1,
+            ..params.clone()
+        })?;
+        let mags: Vec<Array2<f32>> = (0..t).into_par_iter().map(own).collect();
+        let views: Vec<_> = mags.iter().map(|m| m.view()).collect();
+        Some(single.thresholds(ndarray::stack(ndarray::Axis(0), &views).expect("equal planes").view())?)
+    } else {
+        None
+    };
     (0..t)
         .into_par_iter()
         .map(|k| {
@@ -35,7 +50,11 @@ pub fn track_masks(out: &PipelineOutput, params: &DetectParams) -> Result<Vec<Ar
                 return Ok(labels);
             }
             let magnitude = detector.field_magnitude(on, k);
-            let (regions, boxes) = detector.region_labels(magnitude.view(), &out.threshold_stats[k])?;
+            let single = own_thresholds.as_ref().map(|th| (own(k), th[k]));
+            let (regions, boxes) = detector.scale_labels(
+                (magnitude.view(), &out.threshold_stats[k]),
+                single.as_ref().map(|(m, th)| (m.view(), th)),
+            )?;
             for &(id, bbox) in &states[k] {
                 if let Some(r) = boxes.iter().position(|b| *b == bbox) {
                     let region = r as u32 + 1;

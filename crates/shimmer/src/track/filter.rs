@@ -64,10 +64,11 @@ pub struct FilterParams {
     pub motion_check: bool,
     /// How far apart, in pixels, the two hypotheses must predict the track's displacement
     /// (`|Σ V̄_c·g|`) before the check decides; a track that travels less is dropped. Finite,
-    /// ≥ 0. Default 4 px (twice the tracker's default centroid noise, so that the jitter of a
-    /// thresholded blob cannot decide alone). With the detector's temporal integration
-    /// (`detect.integrate = 15`) use 6 px: 4 px let 2 tracks of real turbulence through on the
-    /// still airport clip of the tune split, 0.41 boxes per frame (`eval/integrate.toml`).
+    /// ≥ 0. Default 6 px, chosen on the tune split with the detector's temporal integration
+    /// (`detect.integrate = 15`): 4 px let 2 tracks of real turbulence through on the still
+    /// airport clip, 0.41 boxes per frame (`docs/choices.md`). With `detect.integrate = 1`
+    /// (the paper's per-field detector) 4 px was the choice: twice the tracker's default
+    /// centroid noise, so that the jitter of a thresholded blob cannot decide alone.
     pub travel: f64,
     /// Least fraction of `|A − B|` that the displacement relative to the scene, `D − B`, must
     /// cover along `A − B`. Finite, in `[0, 1]`. Default 0.2.
@@ -79,7 +80,7 @@ pub struct FilterParams {
     /// evidence of its states so far passes the check with the two hypotheses at least this
     /// many pixels apart (`|Σ V̄_c·g|`); other tracks are decided when they end, on their whole
     /// life. `inf` decides every track at its end. Finite values must be ≥ `travel`. Default
-    /// 12 px, three times `travel` (chosen on the tune split, `docs/choices.md`, "Streaming"):
+    /// 12 px (chosen on the tune split, `docs/choices.md`, "Streaming", when `travel` was 4 px):
     /// an object's rows are final that many pixels of relative motion after it appears.
     pub accept_travel: f64,
 }
@@ -88,7 +89,7 @@ impl Default for FilterParams {
     fn default() -> Self {
         FilterParams {
             motion_check: true,
-            travel: 4.0,
+            travel: 6.0,
             progress: 0.2,
             straightness: 0.75,
             accept_travel: 12.0,

@@ -303,7 +303,7 @@ pub fn memory_available() -> anyhow::Result<Option<u64>> {
 }
 
 /// `123`, `64K`, `512M`, `8G` (powers of 1024; `k`, `m`, `g` too, and a trailing `B`).
-fn parse_bytes(text: &str) -> Option<u64> {
+pub fn parse_bytes(text: &str) -> Option<u64> {
     let t = text.trim().trim_end_matches(['B', 'b']);
     let (num, unit) = match t.char_indices().last()? {
         (i, c) if c.is_ascii_alphabetic() => (&t[..i], c.to_ascii_uppercase()),

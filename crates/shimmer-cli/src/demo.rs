@@ -69,6 +69,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         crate::detect::Frames {
             frames: Box::new(sim.frames.iter().cloned().map(Ok)),
             total: Some(sim.frames.len()),
+            dim: sim.frames[0].dim(),
             fps: None,
             again: None,
         },

@@ -9,9 +9,10 @@ use shimmer::core::{FlowVolume, Image, Track};
 use shimmer::io::mot::{detection_rows, read_mot, track_rows, write_mot, MotFile, MotRow};
 use shimmer::io::run_record::{InputFingerprint, RunRecord, StageTime};
 use shimmer::io::{flo::write_flo, write_bytes_atomic, Sequence};
-use shimmer::pipeline::{Collect, FieldStages, Gathered, Pipeline, PipelineConfig, PipelineOutput, StreamUpdate};
+use shimmer::pipeline::{Collect, FieldStages, Pipeline, PipelineConfig, PipelineOutput, StreamUpdate};
 
 use crate::common::{bad_input, CameraArg, Context, InputArgs, OutArgs, TransformArg};
+use crate::finals::{Kept, Latency};
 use crate::live::LiveOutputs;
 use crate::report;
 
@@ -220,11 +221,39 @@ pub fn write_results(
     truth: Option<&MotFile>,
     frame_offset: usize,
 ) -> anyhow::Result<Option<shimmer::metrics::Evaluation>> {
+    let detections = shimmer::pipeline::offset_detections(&out.detections, frame_offset);
+    write_mot(&dir.join("detections.txt"), &MotFile::new(detection_rows(&detections)))?;
+    write_tracks_and_scores(dir, out, out.thresholds.len(), save_stages, truth, frame_offset)
+}
+
+/// [`write_results`] for a streamed run ([`detect_frames`]): `out` holds every track but
+/// the detections of the report's sample only, so `detections.txt`, grown in its final
+/// order, is finished from the file ([`crate::finals::finish_detections`]); `fields` is the
+/// number of fields the run made final.
+fn write_streamed_results(
+    dir: &Path,
+    out: &PipelineOutput,
+    fields: usize,
+    truth: Option<&MotFile>,
+    frame_offset: usize,
+) -> anyhow::Result<Option<shimmer::metrics::Evaluation>> {
+    crate::finals::finish_detections(dir, frame_offset)?;
+    write_tracks_and_scores(dir, out, fields, false, truth, frame_offset)
+}
+
+/// Tracks, `tracks.json`, optionally the stages, and the scores over the first `fields`
+/// fields when truth is given.
+fn write_tracks_and_scores(
+    dir: &Path,
+    out: &PipelineOutput,
+    fields: usize,
+    save_stages: bool,
+    truth: Option<&MotFile>,
+    frame_offset: usize,
+) -> anyhow::Result<Option<shimmer::metrics::Evaluation>> {
     let pred = track_rows(&out.tracks);
     let tracks = shimmer::pipeline::offset_tracks(&out.tracks, frame_offset);
-    let detections = shimmer::pipeline::offset_detections(&out.detections, frame_offset);
     write_mot(&dir.join("tracks.txt"), &MotFile::new(track_rows(&tracks)))?;
-    write_mot(&dir.join("detections.txt"), &MotFile::new(detection_rows(&detections)))?;
     write_bytes_atomic(&dir.join("tracks.json"), tracks_json(&tracks).as_bytes())?;
     if save_stages {
         let v = &out.volumes;
@@ -239,7 +268,6 @@ pub fn write_results(
     let Some(gt) = truth else { return Ok(None) };
     // Flow field k maps frame k to k + 1, so the last frame has no field and no detection:
     // scores cover the frames that have a flow field.
-    let fields = out.thresholds.len();
     let gt_rows: Vec<MotRow> = gt.rows.iter().filter(|r| r.frame < fields).cloned().collect();
     let eval = shimmer::metrics::evaluate(&gt_rows, &pred, &shimmer::metrics::MotParams::default())?;
     let mut text = serde_json::to_string_pretty(&eval_json(&eval)).expect("plain data");
@@ -316,6 +344,8 @@ pub struct Frames<'a> {
     pub frames: FrameIter<'a>,
     /// How many there are, when known (a file; not a pipe).
     pub total: Option<usize>,
+    /// Their `(height, width)`.
+    pub dim: (usize, usize),
     /// Frames per second (a video), for the feed's times.
     pub fps: Option<f64>,
     /// The frames again from the first, when a resumed run's report needs them.
@@ -377,10 +407,12 @@ pub fn detect_frames(
         (Some(w), Some(n)) => w + 1 >= n,
         _ => false,
     };
-    // Stage fields kept for the figures and masks: all of a clip in one window, else the
-    // first window's.
-    let sample = if outputs.report || outputs.masks {
+    // Stage fields kept for the figures and masks: all of a clip in one window (masks need
+    // it), else the first window's, up to the report's budget (crate::memory).
+    let sample = if outputs.masks {
         window.unwrap_or(usize::MAX)
+    } else if outputs.report {
+        crate::memory::report_sample(window, input.dim)
     } else {
         0
     };
@@ -391,8 +423,11 @@ pub fn detect_frames(
     let keep_below = if resume.is_some() { 0 } else { sample };
     let collect = Collect {
         stages: keep_below > 0 || outputs.save_stages,
+        // Every field's stages are written with --save-stages; else only the report's keeps.
+        stages_before: (!outputs.save_stages).then_some(keep_below),
     };
-    let mut gathered = Gathered::default();
+    // The results the end needs, bounded (crate::finals): the sample fields' whole results.
+    let mut kept = Kept::new(sample, keep_below);
     let (mut live, mut stream, first) = match resume {
         None => (
             LiveOutputs::create(dir, outputs.jsonl, input.fps)?,
@@ -404,7 +439,7 @@ pub fn detect_frames(
                 .resume(&r.checkpoint, collect)
                 .map_err(|e| bad_input(format!("{}: {e}", dir.join(crate::resume::CHECKPOINT).display())))?;
             for u in &r.replayed {
-                gathered.add(u.clone());
+                kept.add(u.clone());
             }
             record
                 .results
@@ -442,7 +477,7 @@ pub fn detect_frames(
     let mut frames_in = first;
     let mut interrupted = false;
     let mut handle = |u: StreamUpdate,
-                      gathered: &mut Gathered,
+                      kept: &mut Kept,
                       record: &mut RunRecord,
                       journal: &mut Option<crate::resume::Journal>,
                       done: usize|
@@ -458,9 +493,7 @@ pub fn detect_frames(
             write_stages(dir, &u.stages)?;
         }
         let has_fields = !u.fields.is_empty();
-        let mut u = u;
-        u.stages.retain(|s| s.frame < keep_below);
-        gathered.add(u);
+        kept.add(u);
         if has_fields {
             record.frames_done = Some(done);
             record.write(&run_json)?;
@@ -487,7 +520,7 @@ pub fn detect_frames(
         frames_in += 1;
         let u = stream.push_frame(frame)?;
         let finals: Vec<usize> = u.fields.iter().map(|f| f.frame).collect();
-        handle(u, &mut gathered, record, &mut journal, frames_in)?;
+        handle(u, &mut kept, record, &mut journal, frames_in)?;
         latency.written(&finals, &mut arrivals, frames_in);
         if let (Some(id), true) = (outputs.checkpoints, stream.windows() > windows_saved) {
             // After the window's results are written: the checkpoint covers them.
@@ -504,7 +537,9 @@ pub fn detect_frames(
     }
     bar.0.finish_and_clear();
     let (last, timings) = stream.finish()?;
-    handle(last, &mut gathered, record, &mut journal, frames_in)?;
+    handle(last, &mut kept, record, &mut journal, frames_in)?;
+    // The growing files are closed before they are finished.
+    drop(live);
     record.stages.push(StageTime {
         stage: "read".into(),
         seconds: read_seconds,
@@ -518,10 +553,7 @@ pub fn detect_frames(
     }
     if let (Some(again), true) = (input.again.as_ref().filter(|_| resume.is_some()), sample > 0) {
         let (stages, frames) = record.time("report_stages", || sample_again(pipeline, again(), sample))?;
-        gathered.add(StreamUpdate {
-            stages,
-            ..StreamUpdate::default()
-        });
+        kept.add_stages(stages);
         sample_frames = frames;
     }
     for (stage, seconds) in &timings {
@@ -530,13 +562,16 @@ pub fn detect_frames(
             seconds: *seconds,
         });
     }
-    let mut out = gathered.output(timings);
+    let (fields, detections) = (kept.fields(), kept.detections());
+    let mut out = kept.output(timings);
     if let Some((filter, tracker)) = outputs.shard_filter {
         record.time("shard_filter", || {
-            crate::shard::defer_motion_check(dir, &mut out, filter, tracker, outputs.frame_offset)
+            crate::shard::defer_motion_check(dir, &mut out, fields, filter, tracker, outputs.frame_offset)
         })?;
     }
-    let eval = record.time("write", || write_results(dir, &out, false, truth, outputs.frame_offset))?;
+    let eval = record.time("write", || {
+        write_streamed_results(dir, &out, fields, truth, outputs.frame_offset)
+    })?;
     if outputs.masks {
         if !fits {
             // Refused before the run by `detect`; `demo` always fits.
@@ -545,7 +580,7 @@ pub fn detect_frames(
         record.time("masks", || write_masks(&dir.join("masks"), &out, &cfg.detect))?;
     }
     record.results.insert("tracks".into(), out.tracks.len().into());
-    record.results.insert("detections".into(), out.detections.len().into());
+    record.results.insert("detections".into(), detections.into());
     record
         .results
         .insert("outliers".into(), serde_json::to_value(&out.outliers)?);
@@ -575,7 +610,7 @@ pub fn detect_frames(
     Ok((
         Summary {
             tracks: out.tracks.len(),
-            detections: out.detections.len(),
+            detections,
             frames: frames_in,
             interrupted,
         },
@@ -591,7 +626,13 @@ fn sample_again(
     mut frames: FrameIter<'_>,
     sample: usize,
 ) -> anyhow::Result<(Vec<FieldStages>, Vec<Image>)> {
-    let mut stream = pipeline.stream(0, Collect { stages: true })?;
+    let mut stream = pipeline.stream(
+        0,
+        Collect {
+            stages: true,
+            stages_before: Some(sample),
+        },
+    )?;
     let (mut stages, mut images) = (Vec::new(), Vec::new());
     while stages.len() < sample {
         let u = match frames.next() {
@@ -674,6 +715,12 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         None => args.read.open(&input)?,
     };
     seq.require_frames(shimmer::pipeline::MIN_FRAMES)?;
+    // The default windows fitted to the frame size (crate::memory; not for a shard, whose
+    // windows are the whole input's).
+    let (cfg, pipeline) = match shard.is_none() && !windows_set(&args)? {
+        true => fitted(ctx, &cfg, Some(seq.len()), seq.dim(), !args.no_report)?.unwrap_or((cfg, pipeline)),
+        false => (cfg, pipeline),
+    };
     // Every stage's plan for this clip's shape, before any frame is read.
     pipeline
         .check(seq.len(), seq.dim())
@@ -751,6 +798,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         Frames {
             frames: Box::new(seq.frames_from(first).map(|f| f.map_err(anyhow::Error::from))),
             total: Some(seq.len()),
+            dim: seq.dim(),
             fps,
             again: Some(Box::new(|| -> FrameIter<'_> {
                 Box::new(seq.frames().map(|f| f.map_err(anyhow::Error::from)))
@@ -792,6 +840,14 @@ fn run_stdin(
     }
     let frames = shimmer::io::PipeFrames::stdin(args.input_format.as_deref(), &args.read.read_options())?;
     let dim = frames.dim();
+    let fit = match windows_set(args)? {
+        false => fitted(ctx, cfg, None, dim, !args.no_report)?,
+        true => None,
+    };
+    let (cfg, pipeline) = match &fit {
+        Some((c, p)) => (c, p),
+        None => (cfg, pipeline),
+    };
     // Every stage's plan for one window of this size (a pipe's length is not known).
     let window = if cfg.stream.window == 0 { 64 } else { cfg.stream.window };
     pipeline
@@ -811,6 +867,7 @@ fn run_stdin(
         Frames {
             frames: Box::new(frames.map(|f| f.map_err(anyhow::Error::from))),
             total: None,
+            dim,
             fps: None,
             again: None,
         },
@@ -882,56 +939,62 @@ fn ffmpeg_version() -> String {
         .unwrap_or_default()
 }
 
-/// The delay from a frame's arrival (read from the input) to its field's detections being
-/// written and flushed, over the fields made final while frames still arrive (those the end of
-/// the input flushes wait for no later frame, and are left out).
-#[derive(Default)]
-struct Latency {
-    frames: Vec<usize>,
-    seconds: Vec<f64>,
+/// Whether `--window`, `--overlap` or the configuration file set the windows.
+fn windows_set(args: &Args) -> anyhow::Result<bool> {
+    args.pipeline.windows_set()
 }
 
-impl Latency {
-    /// Fields `finals` were just written, `arrived` frames having been read.
-    fn written(
-        &mut self,
-        finals: &[usize],
-        arrivals: &mut std::collections::VecDeque<(usize, std::time::Instant)>,
-        arrived: usize,
-    ) {
-        for &f in finals {
-            while arrivals.front().is_some_and(|&(k, _)| k < f) {
-                arrivals.pop_front();
-            }
-            if let Some(&(k, t)) = arrivals.front().filter(|(k, _)| *k == f) {
-                self.frames.push(arrived - 1 - k);
-                self.seconds.push(t.elapsed().as_secs_f64());
-            }
-        }
+impl PipelineArgs {
+    /// Whether `--window`, `--overlap` or the configuration file set the windows.
+    pub fn windows_set(&self) -> anyhow::Result<bool> {
+        crate::memory::windows_set(self.window, self.overlap, self.config.as_deref())
     }
+}
 
-    /// `{"fields", "frames": {mean, max}, "seconds": {mean, p95, max}}`, or null without fields.
-    fn summary(&self) -> serde_json::Value {
-        if self.frames.is_empty() {
-            return serde_json::Value::Null;
+/// `cfg` and its pipeline, with the default windows fitted to frames of `dim` when no flag or
+/// file set them ([`fitted`]), as `detect` runs an input that is not a shard.
+pub fn fit_windows(
+    ctx: &Context,
+    args: &PipelineArgs,
+    cfg: PipelineConfig,
+    frames: Option<usize>,
+    dim: (usize, usize),
+    report: bool,
+) -> anyhow::Result<(PipelineConfig, Pipeline)> {
+    if !args.windows_set()? {
+        if let Some(fit) = fitted(ctx, &cfg, frames, dim, report)? {
+            return Ok(fit);
         }
-        let n = self.frames.len() as f64;
-        let mut s = self.seconds.clone();
-        s.sort_by(f64::total_cmp);
-        let p95 = s[((0.95 * n).ceil() as usize).clamp(1, s.len()) - 1];
-        serde_json::json!({
-            "fields": self.frames.len(),
-            "frames": {
-                "mean": self.frames.iter().sum::<usize>() as f64 / n,
-                "max": self.frames.iter().max(),
-            },
-            "seconds": {
-                "mean": s.iter().sum::<f64>() / n,
-                "p95": p95,
-                "max": s[s.len() - 1],
-            },
-        })
     }
+    let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    Ok((cfg, pipeline))
+}
+
+/// The configuration with its default windows fitted to frames of `dim`
+/// ([`crate::memory::fit_window`]) and its pipeline, when they had to shrink (said on the
+/// terminal); `None` when the windows fit as they are.
+fn fitted(
+    ctx: &Context,
+    cfg: &PipelineConfig,
+    frames: Option<usize>,
+    dim: (usize, usize),
+    report: bool,
+) -> anyhow::Result<Option<(PipelineConfig, Pipeline)>> {
+    let budget = crate::memory::window_budget()?;
+    let Some(fit) = crate::memory::fit_window(cfg, frames, dim, report, budget)? else {
+        return Ok(None);
+    };
+    ctx.say(format!(
+        "{}×{} frames: windows of {} fields (overlap {}) to stay within {:.2} GiB (SHIMMER_MEMORY_LIMIT); --window {} for the default's",
+        dim.1,
+        dim.0,
+        fit.stream.window,
+        fit.stream.overlap,
+        budget as f64 / f64::from(1u32 << 30),
+        cfg.stream.window
+    ));
+    let pipeline = Pipeline::new(fit.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    Ok(Some((fit, pipeline)))
 }
 
 /// Refuses, before any work, a run whose estimated peak memory

@@ -7,9 +7,12 @@
 //! check keeps a track once its evidence suffices), so a track kept late adds rows for frames
 //! already written; within one flush rows are sorted by frame and id. These growing files are
 //! the exception to the atomic writes of every other output: they are appended in place while
-//! `run.json` says `"finished": false`, and when the run ends they are replaced atomically
-//! (temporary file, then rename) by their final form, sorted by frame and id, before
-//! `run.json` says `"finished": true`.
+//! `run.json` says `"finished": false`, and when the run ends, before `run.json` says
+//! `"finished": true`, `tracks.txt` is replaced atomically (temporary file, then rename) by
+//! its final form, sorted by frame and id; `detections.txt`, appended in frame order, is its
+//! final form already (a shard's is rewritten with its frame offset, streamed into a
+//! temporary file and renamed: `crate::finals::finish_detections`), so the run never holds
+//! its detections.
 
 use std::fs::File;
 use std::io::Write;

@@ -172,6 +172,7 @@ pub const UNFILTERED: &str = "shard-tracks.json";
 pub fn defer_motion_check(
     dir: &Path,
     out: &mut PipelineOutput,
+    fields: usize,
     filter: &FilterParams,
     tracker: &shimmer::track::TrackerParams,
     frame_offset: usize,
@@ -182,7 +183,7 @@ pub fn defer_motion_check(
     write_bytes_atomic(&dir.join(UNFILTERED), text.as_bytes())?;
     // Decided as a stream of the shard's frames decides it (its tracker's last step is its
     // last field).
-    let last_frame = out.thresholds.len().saturating_sub(1);
+    let last_frame = fields.saturating_sub(1);
     out.tracks = shimmer::track::replay_online(std::mem::take(&mut out.tracks), filter, tracker, last_frame)?;
     Ok(())
 }

@@ -167,7 +167,7 @@ type FieldsByFrame =
 
 fn stream_fields(p: &Pipeline, flow: &FlowVolume, range: std::ops::Range<usize>) -> FieldsByFrame {
     let part = FlowVolume::from_complex(flow.as_complex().slice(ndarray::s![range.clone(), .., ..]).to_owned());
-    let mut s = p.stream(range.start, Collect { stages: true }).unwrap();
+    let mut s = p.stream(range.start, Collect::all_stages()).unwrap();
     let mut updates = vec![s.push_fields(part).unwrap()];
     updates.push(s.finish().unwrap().0);
     let mut out = FieldsByFrame::new();
@@ -315,7 +315,7 @@ fn resumed_streams_agree(sim: &Simulation) {
         // Integration holds fields in the detector across a checkpoint.
         cfg.detect.integrate = integrate;
         let p = Pipeline::new(cfg).unwrap();
-        let collect = Collect { stages: true };
+        let collect = Collect::all_stages();
         let mut whole = Vec::new();
         let mut stream = p.stream(500, collect).unwrap();
         for f in &sim.frames {
@@ -375,5 +375,42 @@ fn resumed_streams_agree(sim: &Simulation) {
         let (read, n) = StreamUpdate::read_records(&journal).unwrap();
         assert_eq!(n, journal.len());
         assert_eq!(fingerprint_of(&read).0, a.0);
+    }
+}
+
+/// What a stream holds does not grow with its length (issue 15's bounded memory, at the
+/// library's level): a synthetic flow fed field by field in windows of 8 (overlap 4)
+/// and in both joins, the most planes held after any push over 120 fields equals that over
+/// the first 40 (every window's share, buffer and detector state recur with the same shape;
+/// a per-field accumulation brought back would add a plane a field, 80 more), and stays
+/// within two planes a field of a window plus the detector's (2·8 + 8 + 8: buffered `V`, `M`,
+/// the window's share, the camera fields waiting for tracking), with room for a window's
+/// worth of fields made final in one push, plus what the detector's temporal integration
+/// holds: three planes (`u`, `V`, `M`) for each of its `integrate − 1` further fields and the
+/// refinement's `window − 1` own magnitudes (the default `integrate = 15`: 46 more).
+#[test]
+fn a_streams_held_state_does_not_grow_with_its_length() {
+    // 120 fields of 32 × 40: a blob moving 1 px a field over a deterministic ripple.
+    let flow = FlowVolume::from_complex(ndarray::Array3::from_shape_fn((120, 32, 40), |(i, r, c)| {
+        let ripple = ((i * 131 + r * 31 + c * 17) % 23) as f32 / 46.0;
+        let (cx, cy) = (4.0 + (i % 32) as f32, 16.0);
+        let inside = (c as f32 - cx).hypot(r as f32 - cy) < 4.0;
+        shimmer::core::Complex::new(ripple + if inside { 3.0 } else { 0.0 }, 0.2 * ripple)
+    }));
+    for join in [Join::Centre, Join::Crossfade] {
+        let p = short_windows(join);
+        let mut s = p.stream(0, Collect::default()).unwrap();
+        let mut most = Vec::new();
+        let mut peak = 0;
+        for k in 0..flow.len() {
+            let one = FlowVolume::from_complex(flow.as_complex().slice(ndarray::s![k..k + 1, .., ..]).to_owned());
+            s.push_fields(one).unwrap();
+            peak = peak.max(s.planes_held());
+            most.push(peak);
+        }
+        assert_eq!(most[39], most[flow.len() - 1], "{join:?}: {most:?}");
+        let d = &p.config().detect;
+        let integration = 3 * (d.integrate - 1) + (d.window - 1);
+        assert!(peak <= 2 * 8 + 8 + 8 + 8 + integration, "{join:?}: {peak} planes held");
     }
 }

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use shimmer::core::Image;
 use shimmer::io::run_record::RunRecord;
 use shimmer::io::{PipeFrames, Sequence};
-use shimmer::pipeline::{Collect, Pipeline, StreamUpdate};
+use shimmer::pipeline::{Collect, Pipeline, PipelineConfig, StreamUpdate};
 
 use crate::common::{bad_input, Context, InputArgs};
 use crate::detect::{FrameIter, PipelineArgs};
@@ -84,11 +84,16 @@ enum Input {
     Pipe(PipeFrames),
 }
 
-/// Opens the input and checks every stage's plan for its shape, as `detect` does.
-fn open(args: &Args, pipeline: &Pipeline) -> anyhow::Result<Input> {
+/// Opens the input, fits the default windows to its frame size as `detect` does
+/// ([`crate::detect::fit_windows`]), and checks every stage's plan for its shape.
+fn open(ctx: &Context, args: &Args, cfg: PipelineConfig) -> anyhow::Result<(Input, PipelineConfig, Pipeline)> {
+    let fit = |cfg: PipelineConfig, frames: Option<usize>, dim| {
+        crate::detect::fit_windows(ctx, &args.pipeline, cfg, frames, dim, false)
+    };
     if args.input == Path::new("-") {
         let name = shimmer::io::pipe::STDIN_NAME;
         let frames = PipeFrames::stdin(args.input_format.as_deref(), &args.read.read_options())?;
+        let (cfg, pipeline) = fit(cfg, None, frames.dim())?;
         let window = match pipeline.config().stream.window {
             0 => 64,
             w => w,
@@ -96,7 +101,7 @@ fn open(args: &Args, pipeline: &Pipeline) -> anyhow::Result<Input> {
         pipeline
             .check(window + 1, frames.dim())
             .map_err(|e| bad_input(format!("{name}: {e}")))?;
-        return Ok(Input::Pipe(frames));
+        return Ok((Input::Pipe(frames), cfg, pipeline));
     }
     if args.input_format.is_some() {
         return Err(bad_input(format!(
@@ -106,24 +111,24 @@ fn open(args: &Args, pipeline: &Pipeline) -> anyhow::Result<Input> {
     }
     let seq = args.read.open(&args.input)?;
     seq.require_frames(shimmer::pipeline::MIN_FRAMES)?;
+    let (cfg, pipeline) = fit(cfg, Some(seq.len()), seq.dim())?;
     pipeline
         .check(seq.len(), seq.dim())
         .map_err(|e| bad_input(format!("{}: {e}", args.input.display())))?;
     if !args.no_memory_check {
-        crate::detect::check_memory(pipeline, &args.input, seq.len(), seq.dim())?;
+        crate::detect::check_memory(&pipeline, &args.input, seq.len(), seq.dim())?;
     }
-    Ok(Input::File(seq))
+    Ok((Input::File(seq), cfg, pipeline))
 }
 
 pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let cfg = args.pipeline.config()?;
-    let pipeline = Pipeline::new(cfg.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
     if let Some(r) = args.rate.filter(|r| !(r.is_finite() && *r > 0.0)) {
         return Err(bad_input(format!(
             "--rate {r}: must be a number of frames per second above 0"
         )));
     }
-    let mut input = open(&args, &pipeline)?;
+    let (mut input, cfg, pipeline) = open(ctx, &args, cfg)?;
     let dir = match (&args.out, &input) {
         (None, _) => None,
         (Some(out), Input::File(_)) => Some(shimmer::io::prepare_out_dir(out, &[&args.input])?),
@@ -227,6 +232,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
                 crate::detect::Frames {
                     frames,
                     total,
+                    dim,
                     fps,
                     again: None,
                 },
@@ -308,7 +314,13 @@ fn run_stream(
     painter: &RefCell<Painter>,
     total: Option<usize>,
 ) -> anyhow::Result<()> {
-    let mut stream = pipeline.stream(0, Collect { stages: false })?;
+    let mut stream = pipeline.stream(
+        0,
+        Collect {
+            stages: false,
+            stages_before: None,
+        },
+    )?;
     let bar = ctx.progress();
     bar.0.set_style(
         indicatif::ProgressStyle::with_template(if total.is_some() {

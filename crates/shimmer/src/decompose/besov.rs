@@ -37,7 +37,7 @@ use ndarray::{Array3, ArrayView3, Zip};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::cshrink::{cshrink, cshrink_coefficients, cshrink_residual, cshrink_residual_coefficients};
+use super::cshrink::{cshrink, cshrink_coefficients, cshrink_residual, Shrink};
 use super::error::{Error, Result};
 use super::{Coefficients, Transform};
 use crate::core::{Complex, FlowVolume, Progress};
@@ -225,12 +225,13 @@ fn run(
     }
     let inv = 1.0 / scale;
     f.par_mapv_inplace(|z| z * inv);
-    // One set of coefficients tells whether the frame is redundant and is the loop's own.
-    let c = transform.new_coefficients();
-    let body: Loop = if domain == Domain::Auto && c.len() == f.len() {
-        coefficient_loop
+    // The coefficient count tells whether the frame is redundant. The coefficient loop needs
+    // a whole set; the signal loop none up front (`Transform::shrink_project` makes its own,
+    // or, for curvelets, visits the bands a few at a time).
+    let (body, c): (Loop, Coefficients) = if domain == Domain::Auto && transform.coefficient_len() == f.len() {
+        (coefficient_loop, transform.new_coefficients())
     } else {
-        signal_loop
+        (signal_loop, Coefficients::default())
     };
     progress.start(params.max_iterations as u64, "decompose");
     let LoopOut { mut u, mut v, changes } = body(f, c, transform, params, progress);
@@ -300,7 +301,9 @@ fn sub_into(out: &mut Array3<Complex>, a: &Array3<Complex>, b: &Array3<Complex>)
     Zip::from(out).and(a).and(b).par_for_each(|o, &x, &y| *o = x - y);
 }
 
-/// The reference loop: `f, u, v`, a work volume `r` and one set of coefficients.
+/// The reference loop: `f, u, v`, a work volume `r`, and what [`Transform::shrink_project`]
+/// needs (one set of coefficients `c`, kept between steps; for curvelets one more volume and
+/// a group of bands instead).
 fn signal_loop(
     f: Array3<Complex>,
     mut c: Coefficients,
@@ -317,15 +320,11 @@ fn signal_loop(
     sub_into(&mut r, &f, &u);
     for _ in 0..params.max_iterations {
         // v-step: r = f − u; v_new = r − P(r, 2μ) = W*(c − CShrink(c, 2μ)), c = W r.
-        transform.forward(r.view(), &mut c);
-        cshrink_residual_coefficients(&mut c, t_mu);
-        transform.inverse(&c, r.view_mut());
+        transform.shrink_project(r.view_mut(), Shrink::Residual(t_mu), &mut c);
         std::mem::swap(&mut r, &mut v);
         // u-step: u_new = P(f − v, 2λ); r = f − v_new while ‖v_new − v_old‖ is summed.
         let dv = sub_and_dist(&mut r, &f, &v).sqrt();
-        transform.forward(r.view(), &mut c);
-        cshrink_coefficients(&mut c, t_lambda);
-        transform.inverse(&c, r.view_mut());
+        transform.shrink_project(r.view_mut(), Shrink::Soft(t_lambda), &mut c);
         std::mem::swap(&mut r, &mut u);
         // The next v-step's r = f − u_new, with ‖u_new − u_old‖.
         let du = sub_and_dist(&mut r, &f, &u).sqrt();

@@ -39,6 +39,34 @@ pub fn cshrink_residual(z: Complex, t: f32) -> Complex {
     }
 }
 
+/// Which shrinkage a projection `P(x, t) = W*(S(W x))` applies to each band of
+/// coefficients (the two steps of Algorithm 2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shrink {
+    /// `S = CShrink(·, t)`, the coarsest band kept: [`cshrink_coefficients`].
+    Soft(f32),
+    /// `S = id − CShrink(·, t)`, the coarsest band zeroed: [`cshrink_residual_coefficients`].
+    Residual(f32),
+}
+
+impl Shrink {
+    /// Applies the shrinkage to one band's coefficients (`coarsest`: whether it is the
+    /// coarsest band), element by element, exactly as [`cshrink_coefficients`] and
+    /// [`cshrink_residual_coefficients`] do to every band.
+    pub fn apply_band(self, data: &mut [Complex], coarsest: bool) {
+        match (self, coarsest) {
+            (Shrink::Soft(_), true) => {}
+            (Shrink::Residual(_), true) => data.fill(Complex::default()),
+            (Shrink::Soft(t), false) => data
+                .par_chunks_mut(CHUNK)
+                .for_each(|ch| ch.iter_mut().for_each(|z| *z = cshrink(*z, t))),
+            (Shrink::Residual(t), false) => data
+                .par_chunks_mut(CHUNK)
+                .for_each(|ch| ch.iter_mut().for_each(|z| *z = cshrink_residual(*z, t))),
+        }
+    }
+}
+
 /// Applies [`cshrink`] with threshold `t` to every band of `c` but the coarsest.
 pub fn cshrink_coefficients(c: &mut Coefficients, t: f32) {
     for band in c.bands.iter_mut().filter(|b| !b.coarsest) {

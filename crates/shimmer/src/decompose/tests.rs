@@ -359,3 +359,31 @@ fn decompose_volume_pads_and_crops() {
         assert!(in_u >= 0.9 && in_v >= 0.9, "{shape:?}: {in_u} {in_v}");
     }
 }
+
+/// The 3-D curvelets' band-by-band projection (`Transform::shrink_project`, never holding every
+/// coefficient) against the plain one through a whole set of coefficients (forward, shrink
+/// each band, inverse): the same operations in the same order, so equal bit for bit (no
+/// tolerance), for both shrinkages, with the wavelet finest band and without, at thresholds
+/// that keep some coefficients and zero others.
+#[test]
+fn band_by_band_curvelet_projection_equals_the_plain_one_exactly() {
+    use super::cshrink::Shrink;
+    let shape = (16, 20, 24);
+    for finest in [curvelet::Finest::Wavelets, curvelet::Finest::Curvelets] {
+        let params = Curvelet3dParams {
+            nbscales: Some(3),
+            finest,
+            ..Curvelet3dParams::default()
+        };
+        let t = Curvelet3d::new(shape, &params).unwrap();
+        let x = test_volume(shape).into_complex();
+        for shrink in [Shrink::Soft(0.05), Shrink::Residual(0.05), Shrink::Soft(0.5)] {
+            let mut fused = x.clone();
+            t.shrink_project(fused.view_mut(), shrink, &mut Coefficients::default());
+            let mut plain = x.clone();
+            transform::project_by_coefficients(&t, plain.view_mut(), shrink, &mut Coefficients::default());
+            assert!(fused == plain, "{finest:?} {shrink:?}: {}", rel_err(&fused, &plain));
+            assert!(fused != x, "{finest:?} {shrink:?}: the projection changed nothing");
+        }
+    }
+}

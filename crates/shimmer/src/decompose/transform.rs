@@ -1,5 +1,6 @@
 use ndarray::{ArrayView3, ArrayViewMut3};
 
+use super::cshrink::Shrink;
 use crate::core::Complex;
 
 /// A linear transform of complex `T × H × W` volumes into bands of coefficients, planned for
@@ -31,6 +32,40 @@ pub trait Transform: Send + Sync {
 
     /// A short description for reports, e.g. `"wavelet3d db6, 3 levels"`.
     fn name(&self) -> String;
+
+    /// Number of coefficients of this plan ([`Coefficients::len`] of
+    /// [`Transform::new_coefficients`]); a frame that knows it says so without allocating
+    /// them.
+    fn coefficient_len(&self) -> usize {
+        self.new_coefficients().len()
+    }
+
+    /// The shrinkage projection in place, `x ← W*(S(W x))` with `S` applied to every band
+    /// ([`Shrink::apply_band`]): bit for bit [`Transform::forward`], the shrinkage, then
+    /// [`Transform::inverse`]. `scratch` holds the coefficients between calls (an empty
+    /// container is filled with [`Transform::new_coefficients`] on first use). A frame may
+    /// override it to visit its bands a few at a time and never hold every coefficient at
+    /// once (the 3-D curvelets: their coefficients are about 4 times the volume).
+    fn shrink_project(&self, x: ArrayViewMut3<'_, Complex>, shrink: Shrink, scratch: &mut Coefficients) {
+        project_by_coefficients(self, x, shrink, scratch);
+    }
+}
+
+/// [`Transform::shrink_project`] through a whole set of coefficients (the default).
+pub(crate) fn project_by_coefficients<T: Transform + ?Sized>(
+    t: &T,
+    mut x: ArrayViewMut3<'_, Complex>,
+    shrink: Shrink,
+    scratch: &mut Coefficients,
+) {
+    if scratch.bands.is_empty() {
+        *scratch = t.new_coefficients();
+    }
+    t.forward(x.view(), scratch);
+    for band in &mut scratch.bands {
+        shrink.apply_band(&mut band.data, band.coarsest);
+    }
+    t.inverse(scratch, x.view_mut());
 }
 
 /// One band of coefficients. The layout of `data` inside a band is the transform's business;

@@ -119,6 +119,18 @@ impl OnlineDetector {
         })
     }
 
+    /// Planes held now: each held field's (what detection runs on, and `V`, `M`) and the past
+    /// magnitudes (and, with refinement, the fields' own); at most `integrate` fields and
+    /// `window − 1` magnitudes of each kind between pushes.
+    pub fn planes_held(&self) -> usize {
+        self.held
+            .iter()
+            .map(|f| 1 + 2 * usize::from(f.motion.is_some()))
+            .sum::<usize>()
+            + self.past.len()
+            + self.past_own.len()
+    }
+
     /// Fields a field waits for after it arrives: `integrate / 2`.
     pub fn delay(&self) -> usize {
         self.detector.params().integrate / 2

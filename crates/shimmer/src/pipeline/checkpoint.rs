@@ -28,8 +28,9 @@ use crate::track::{OnlineFilter, Tracker};
 
 /// The first bytes of a checkpoint.
 const MAGIC: &[u8; 8] = b"SHIMCKPT";
-/// The layout's version, after the magic.
-const VERSION: u32 = 1;
+/// The layout's version, after the magic (2: a window's share holds what detection runs on,
+/// and `V_c` and the texture only when collected).
+const VERSION: u32 = 2;
 /// A SHA-256 of everything before it ends the file.
 const HASH: usize = 32;
 
@@ -227,7 +228,7 @@ impl Pipeline {
                 ));
             }
             let planes_fit = |(h, w): (usize, usize)| {
-                rest.iter().all(|f| f.compensated.dim() == (h, w))
+                rest.iter().all(|f| f.on.dim() == (h, w))
                     && cameras.iter().all(|(_, m)| m.dim() == (1, h, w))
                     && detector.planes_are(h, w)
             };

@@ -25,6 +25,6 @@ pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
 pub use masks::track_masks;
 pub use merge::{agreement, merge_shards, merge_tracks, Agreement, MergeParams, Merged, ShardTracks};
 pub use output::{PipelineOutput, StageVolumes};
-pub use run::{Error, Gathered, Pipeline, BYTES_PER_PIXEL_FIELD, MIN_FRAMES};
+pub use run::{Error, Gathered, Pipeline, BYTES_PER_PIXEL_FIELD, DETECTOR_BYTES_PER_PIXEL_FIELD, MIN_FRAMES};
 pub use shard::{offset_detections, offset_tracks, shard_config, shard_range, share_range, ShardRange, ShardSpec};
 pub use stream::{Collect, FieldResult, FieldStages, Join, Stream, StreamParams, StreamUpdate};

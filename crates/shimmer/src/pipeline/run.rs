@@ -56,12 +56,28 @@ pub enum Error {
 /// outlier test and the temporal decomposition to mean anything.
 pub const MIN_FRAMES: usize = 3;
 
-/// Peak memory per pixel of each field a run holds at once, bytes ([`Pipeline::memory_estimate`]):
-/// the flow, camera, compensated, cartoon and texture planes (complex `f32`), the transform's
-/// coefficients and the frames. Measured with `/usr/bin/time -v` on the street clip's left half
-/// (413 × 178): 475 MiB streamed in windows of 64 fields (106 bytes per pixel and field held)
-/// and 2,051 MiB for the whole 296-field clip in one window (99 bytes), `bench/README.md`.
-pub const BYTES_PER_PIXEL_FIELD: u64 = 106;
+/// Peak memory per pixel of each field a run holds at once, bytes ([`Pipeline::memory_estimate`]).
+/// At the peak, inside a window's decomposition (3-D curvelets, the default): the window's
+/// flow and camera planes (16 bytes a pixel, complex `f32`), the decomposition's `f`, `u`,
+/// `v`, its work volume and the output spectrum of its band-by-band projection (40), the
+/// curvelet plan's windows (about 11), and the rest (the frames waiting for their flow, the
+/// detector's past magnitudes, the last window's share, allocator slack).
+///
+/// Measured as the slope of `/usr/bin/time -v`'s peak RSS of `shimmer detect --no-report`
+/// between two sizes of one scene (courtyard1, seed 3; 192² × 120 frames and 384² × 80
+/// frames, both in windows of 64 fields, 65 fields held): 189 and 685 MiB, 72.3 bytes per
+/// pixel and field (`bench/README.md`, "Streaming pipeline"). It was 99 before the
+/// decomposition stopped holding every curvelet coefficient (about 4 volumes) and a copy of
+/// `V_c`, and the texture unless stage data is collected. The report's sample is not in it
+/// (the command adds it).
+pub const BYTES_PER_PIXEL_FIELD: u64 = 73;
+
+/// Bytes per pixel of each field the detector holds for its temporal integration
+/// (`detect.integrate − 1` of them beyond the one [`BYTES_PER_PIXEL_FIELD`] counts): the
+/// field it detects on, its optical flow and its camera flow, three complex `f32` planes
+/// (24 bytes), and its own magnitude for the refinement's thresholds (4). Counted, not
+/// measured: [`BYTES_PER_PIXEL_FIELD`] was measured with `integrate = 1`.
+pub const DETECTOR_BYTES_PER_PIXEL_FIELD: u64 = 28;
 
 /// A pipeline with validated parameters, ready to run on sequences.
 #[derive(Debug, Clone)]
@@ -121,12 +137,14 @@ impl Pipeline {
     /// About how many bytes a run of `frames` frames of `h × w` holds at its peak (`None`:
     /// a stream of unknown length): [`BYTES_PER_PIXEL_FIELD`] for each pixel of the fields
     /// it holds at once, a window's (`W` fields, or the whole clip when it is shorter or
-    /// `[stream] window` is 0) plus the detector's `integrate` fields. `None` when that is
-    /// unbounded (a whole-clip stream of unknown length).
+    /// `[stream] window` is 0) plus one, and [`DETECTOR_BYTES_PER_PIXEL_FIELD`] for each of
+    /// the `integrate − 1` further fields the detector holds for its temporal integration.
+    /// `None` when that is unbounded (a whole-clip stream of unknown length).
     pub fn memory_estimate(&self, frames: Option<usize>, (h, w): (usize, usize)) -> Option<u64> {
-        let fields = self.config.stream.window_for(frames.map(|f| f.saturating_sub(1)))?;
-        let held = (fields + self.config.detect.integrate) as u64;
-        Some(BYTES_PER_PIXEL_FIELD * held * h as u64 * w as u64)
+        let fields = self.config.stream.window_for(frames.map(|f| f.saturating_sub(1)))? as u64;
+        let held = self.config.detect.integrate.saturating_sub(1) as u64;
+        let per_pixel = BYTES_PER_PIXEL_FIELD * (fields + 1) + DETECTOR_BYTES_PER_PIXEL_FIELD * held;
+        Some(per_pixel * h as u64 * w as u64)
     }
 
     /// [`Pipeline::check`] for a flow volume of `(T, H, W)`: stages 2 to 6, the
@@ -154,7 +172,7 @@ impl Pipeline {
     pub fn run(&self, frames: &[Image], progress: &dyn Progress) -> Result<PipelineOutput, Error> {
         let dim = frames.first().map_or((0, 0), Image::dim);
         self.check(frames.len(), dim)?;
-        let mut stream = self.stream(0, Collect { stages: true })?;
+        let mut stream = self.stream(0, Collect::all_stages())?;
         let mut gathered = Gathered::default();
         progress.start(frames.len() as u64, "frames");
         for f in frames {
@@ -191,7 +209,7 @@ impl Pipeline {
         progress: &dyn Progress,
     ) -> Result<PipelineOutput, Error> {
         self.check_fields(flow.dim())?;
-        let mut stream = self.stream(0, Collect { stages: true })?;
+        let mut stream = self.stream(0, Collect::all_stages())?;
         let mut gathered = Gathered::default();
         let _ = progress;
         gathered.add(stream.push_fields(flow)?);

@@ -113,6 +113,20 @@ impl StreamParams {
 pub struct Collect {
     /// Each field's stage data ([`FieldStages`]) as it becomes final.
     pub stages: bool,
+    /// With `stages`, only the fields of frames below this one (e.g. the first window's,
+    /// for a report); `None`: every field. A window none of whose fields is collected keeps
+    /// neither `V_c` past the decomposition nor the texture at all.
+    pub stages_before: Option<usize>,
+}
+
+impl Collect {
+    /// Every field's stage data.
+    pub fn all_stages() -> Self {
+        Collect {
+            stages: true,
+            stages_before: None,
+        }
+    }
 }
 
 /// The stage data of one field.
@@ -174,8 +188,11 @@ pub(super) struct Buffered {
 /// A field decomposed by the last window processed but not yet final.
 pub(super) struct Rest {
     pub(super) field: usize,
-    pub(super) compensated: Array2<Complex>,
-    pub(super) parts: Option<(Array2<Complex>, Array2<Complex>)>,
+    /// What detection runs on: the cartoon `u`, or `V_c` without a decomposition.
+    pub(super) on: Array2<Complex>,
+    /// The rest of its stage data, only when collected ([`Collect`]): `V_c` and the texture
+    /// `v` (`None` without a decomposition).
+    pub(super) stages: Option<(Array2<Complex>, Option<Array2<Complex>>)>,
     pub(super) outlier: bool,
 }
 
@@ -264,6 +281,20 @@ impl Stream {
     /// Wall time per stage so far: (stage, seconds).
     pub fn timings(&self) -> &[(String, f64)] {
         &self.timings
+    }
+
+    /// Planes of `h × w` the stream holds now: the frames waiting for their flow, `V` and
+    /// `M` of the buffered fields, the last window's share, the camera fields waiting for
+    /// tracking and the detector's ([`OnlineDetector::planes_held`]). Bounded by the window
+    /// (about `2 W` plus a flow batch), whatever the stream's length: what a test of bounded
+    /// memory watches.
+    pub fn planes_held(&self) -> usize {
+        let rest: usize = self
+            .rest
+            .iter()
+            .map(|r| 1 + r.stages.as_ref().map_or(0, |(_, x)| 1 + usize::from(x.is_some())))
+            .sum();
+        self.frames.len() + 2 * self.buf.len() + rest + self.cameras.len() + self.detector.planes_held()
     }
 
     fn time(&mut self, stage: usize, t: Instant) {
@@ -438,26 +469,40 @@ impl Stream {
         let flagged = motion::repair_outlier_frames(&mut vc, &cfg.outliers)?.flagged;
         self.time(2, t);
         let t = Instant::now();
-        let parts = match cfg.decompose.kind_for(vc.dim()) {
-            None => None,
+        // Only fields not yet final are handed on; of those, only collected ones keep `V_c`
+        // and the texture (the volume `V_c` then goes into the decomposition, not a copy).
+        let from = self.joined.max(start);
+        let (collect, first_frame) = (self.collect, self.first_frame);
+        let wanted = |k: usize| collects(collect, first_frame, k);
+        let keep_stages = (from..end).any(wanted);
+        // `on`: what detection runs on; `kept`: `V_c` beside the cartoon, when collected.
+        let (on, kept, texture) = match cfg.decompose.kind_for(vc.dim()) {
+            None => (vc, None, None),
             Some(kind) => {
-                let d = decompose::decompose_volume(vc.clone(), &kind, &cfg.decompose.params, &NoProgress)?;
-                Some((d.cartoon, d.texture))
+                let (input, kept) = if keep_stages {
+                    (vc.clone(), Some(vc))
+                } else {
+                    (vc, None)
+                };
+                let d = decompose::decompose_volume(input, &kind, &cfg.decompose.params, &NoProgress)?;
+                // Without a collected field the texture is dropped here.
+                (d.cartoon, kept, keep_stages.then_some(d.texture))
             }
         };
         self.time(3, t);
-        let fields: Vec<Rest> = (0..t_len)
+        let fields: Vec<Rest> = (from - start..t_len)
             .map(|k| Rest {
                 field: start + k,
-                compensated: vc.plane(k).to_owned(),
-                parts: parts
-                    .as_ref()
-                    .map(|(c, x)| (c.plane(k).to_owned(), x.plane(k).to_owned())),
+                on: on.plane(k).to_owned(),
+                stages: wanted(start + k).then(|| {
+                    // Without a decomposition `on` is `V_c` itself.
+                    let compensated = kept.as_ref().unwrap_or(&on).plane(k).to_owned();
+                    (compensated, texture.as_ref().map(|x| x.plane(k).to_owned()))
+                }),
                 outlier: flagged.contains(&k),
             })
             .collect();
-        drop(vc);
-        drop(parts);
+        drop((on, kept, texture));
         // Final now: up to the stream's end, or up to where the next window's share begins.
         let overlap = cfg.stream.overlap;
         let final_end = match (last, cfg.stream.join) {
@@ -468,16 +513,18 @@ impl Stream {
         let previous = std::mem::take(&mut self.rest);
         let mut now = Vec::new();
         let mut later = Vec::new();
-        for mut f in fields.into_iter().filter(|f| f.field >= self.joined) {
+        for mut f in fields {
             if cfg.stream.join == Join::Crossfade {
                 if let Some(p) = previous.iter().find(|p| p.field == f.field) {
                     // The earlier window's share falls from 1 to 0 across the overlap.
                     let (from, to) = (previous[0].field, previous[previous.len() - 1].field + 1);
                     let a = ((f.field - from) as f32 + 0.5) / (to - from) as f32;
-                    blend(&mut f.compensated, &p.compensated, a);
-                    if let (Some((c, x)), Some((pc, px))) = (f.parts.as_mut(), p.parts.as_ref()) {
-                        blend(c, pc, a);
-                        blend(x, px, a);
+                    blend(&mut f.on, &p.on, a);
+                    if let (Some((vc, x)), Some((pvc, px))) = (f.stages.as_mut(), p.stages.as_ref()) {
+                        blend(vc, pvc, a);
+                        if let (Some(x), Some(px)) = (x.as_mut(), px.as_ref()) {
+                            blend(x, px, a);
+                        }
                     }
                     f.outlier |= p.outlier;
                 }
@@ -495,45 +542,54 @@ impl Stream {
         self.emit(now)
     }
 
-    /// Hands fields made final by the windows to detection and tracking.
+    /// Hands fields made final by the windows to detection and tracking, a few at a time
+    /// (twice the threads: detection runs them in parallel), so that the copies of `V` and
+    /// `M` handed to detection are held for those few only; the results are those of one
+    /// push of all (detection decides fields in order, each from the fields before it).
     fn emit(&mut self, fields: Vec<Rest>) -> Result<StreamUpdate, Error> {
         let Some(last) = fields.last() else {
             return Ok(StreamUpdate::default());
         };
         self.joined = last.field + 1;
-        let mut stages = Vec::new();
-        let mut pushed = Vec::with_capacity(fields.len());
-        for f in fields {
-            let b = &self.buf[f.field - self.buf_from];
-            let (flow, camera) = (b.flow.clone(), b.camera.clone());
-            if f.outlier {
-                self.outliers.push_back(f.field);
-            }
-            let on = match &f.parts {
-                Some((c, _)) => c.clone(),
-                None => f.compensated.clone(),
-            };
-            self.cameras
-                .push_back((f.field, FlowVolume::from_complex(camera.clone().insert_axis(Axis(0)))));
-            pushed.push(StreamField {
-                on,
-                motion: Some((flow.clone(), camera.clone())),
-            });
-            if self.collect.stages {
-                stages.push(FieldStages {
-                    frame: self.first_frame + f.field,
-                    flow,
-                    camera,
-                    compensated: f.compensated,
-                    parts: f.parts,
+        let batch = 2 * rayon::current_num_threads().max(1);
+        let mut update = StreamUpdate::default();
+        let mut fields = fields.into_iter().peekable();
+        while fields.peek().is_some() {
+            let mut stages = Vec::new();
+            let mut pushed = Vec::with_capacity(batch);
+            for f in fields.by_ref().take(batch) {
+                let b = &self.buf[f.field - self.buf_from];
+                let (flow, camera) = (b.flow.clone(), b.camera.clone());
+                if f.outlier {
+                    self.outliers.push_back(f.field);
+                }
+                self.cameras
+                    .push_back((f.field, FlowVolume::from_complex(camera.clone().insert_axis(Axis(0)))));
+                let on = match &f.stages {
+                    Some((compensated, texture)) => {
+                        stages.push(FieldStages {
+                            frame: self.first_frame + f.field,
+                            flow: flow.clone(),
+                            camera: camera.clone(),
+                            compensated: compensated.clone(),
+                            parts: texture.as_ref().map(|x| (f.on.clone(), x.clone())),
+                        });
+                        f.on
+                    }
+                    None => f.on,
+                };
+                pushed.push(StreamField {
+                    on,
+                    motion: Some((flow, camera)),
                 });
             }
+            let t = Instant::now();
+            let decided = self.detector.push(pushed)?;
+            self.time(4, t);
+            let mut u = self.track(decided)?;
+            u.stages = stages;
+            update.extend(u);
         }
-        let t = Instant::now();
-        let decided = self.detector.push(pushed)?;
-        self.time(4, t);
-        let mut update = self.track(decided)?;
-        update.stages = stages;
         Ok(update)
     }
 
@@ -592,6 +648,12 @@ impl Stream {
     }
 }
 
+/// Whether the stage data of field `field` of a stream whose first frame is `first_frame`
+/// is collected.
+fn collects(collect: Collect, first_frame: usize, field: usize) -> bool {
+    collect.stages && collect.stages_before.is_none_or(|n| first_frame + field < n)
+}
+
 /// `dst = (1 − a)·earlier + a·dst`.
 fn blend(dst: &mut Array2<Complex>, earlier: &Array2<Complex>, a: f32) {
     ndarray::Zip::from(dst)
@@ -614,8 +676,8 @@ impl CameraMotion for OneField<'_> {
 
 crate::core::bin::bin_struct!(Rest {
     field,
-    compensated,
-    parts,
+    on,
+    stages,
     outlier
 });
 crate::core::bin::bin_struct!(Threshold { mean, std, value });

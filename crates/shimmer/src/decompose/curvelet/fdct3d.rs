@@ -9,6 +9,7 @@ use super::tiling::Tiling;
 use super::wrapping::WrapPlan;
 use super::{band_infos, check_layout, check_scales, copy_row_major, plan_coefficients, BandInfo, Error, Finest};
 use crate::core::Complex;
+use crate::decompose::cshrink::Shrink;
 use crate::decompose::{Coefficients, Transform};
 
 const NAME: &str = "curvelet3d";
@@ -137,6 +138,23 @@ impl Transform for Curvelet3d {
         let mut tmp = vec![Complex::default(); self.plan.len()];
         self.plan.inverse_grid(&ins, &mut tmp, true, &mut work);
         out.iter_mut().zip(&tmp).for_each(|(o, v)| *o = *v);
+    }
+
+    fn coefficient_len(&self) -> usize {
+        self.plan.coefficient_len()
+    }
+
+    /// Band by band ([`WrapPlan::shrink_project_grid`]): one more volume and a group of
+    /// bands instead of the whole coefficients; `scratch` is used only for a volume that is
+    /// not in standard layout.
+    fn shrink_project(&self, mut x: ArrayViewMut3<'_, Complex>, shrink: Shrink, scratch: &mut Coefficients) {
+        assert_eq!(x.dim(), self.shape, "{NAME}: volume of the wrong shape");
+        match x.as_slice_mut() {
+            Some(data) => self
+                .plan
+                .shrink_project_grid(data, &|band, coarsest| shrink.apply_band(band, coarsest)),
+            None => crate::decompose::transform::project_by_coefficients(self, x, shrink, scratch),
+        }
     }
 
     fn name(&self) -> String {

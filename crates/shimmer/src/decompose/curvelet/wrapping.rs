@@ -360,6 +360,54 @@ impl<const D: usize> WrapPlan<D> {
         self.fft(out, Direction::Inverse, parallel, work);
     }
 
+    /// [`WrapPlan::forward_grid`], `shrink(band, coarsest)` on every band's coefficients,
+    /// then [`WrapPlan::inverse_grid`], in place on `data`, with the same operations in the
+    /// same order (so the same result, bit for bit), but band by band: each group of
+    /// [`GROUP`] bands of the adjoint's order is analysed from the spectrum, shrunk and added
+    /// back before the next, so the coefficients (about 4 grids for 3-D curvelets) are never
+    /// all held; one more grid (the output spectrum, which first holds the wavelet band) and
+    /// one group of band boxes are.
+    pub(crate) fn shrink_project_grid(&self, data: &mut [Complex], shrink: &(dyn Fn(&mut [Complex], bool) + Sync)) {
+        let mut work = Work::default();
+        // The spectrum of the grid, as the forward transform takes it.
+        self.fft(data, Direction::Forward, true, &mut work);
+        let spec: &[Complex] = data;
+        let mut out = vec![Complex::default(); self.len()];
+        if self.finest == Finest::Wavelets {
+            // The wavelet band: its coefficients (forward), shrunk, back into the spectrum
+            // (the adjoint's first step).
+            out.copy_from_slice(spec);
+            self.apply_hipass(&mut out, true);
+            self.fft(&mut out, Direction::Inverse, true, &mut work);
+            shrink(&mut out, false);
+            self.fft(&mut out, Direction::Forward, true, &mut work);
+            self.apply_hipass(&mut out, true);
+        }
+        let mut bufs: Vec<Vec<Complex>> = (0..GROUP).map(|_| Vec::new()).collect();
+        let chunk = out.len().div_ceil(8 * rayon::current_num_threads()).max(4096);
+        for members in self.order.chunks(GROUP) {
+            members
+                .par_iter()
+                .zip(bufs.par_iter_mut())
+                .for_each_init(Work::default, |work, (&b, buf)| {
+                    let band = &self.bands[b];
+                    buf.clear();
+                    buf.resize(band.len(), Complex::default());
+                    band.analyze(spec, buf, work);
+                    shrink(buf, band.kind == BandKind::Coarsest);
+                    band.fft.process(buf, Direction::Forward, work);
+                });
+            out.par_chunks_mut(chunk).enumerate().for_each(|(ci, part)| {
+                for (j, &b) in members.iter().enumerate() {
+                    self.bands[b].accumulate(&bufs[j], part, ci * chunk);
+                }
+            });
+        }
+        drop(bufs);
+        self.fft(&mut out, Direction::Inverse, true, &mut work);
+        data.copy_from_slice(&out);
+    }
+
     /// Total number of coefficients per grid, wavelet band included.
     pub(crate) fn coefficient_len(&self) -> usize {
         self.bands.iter().map(BandPlan::len).sum::<usize>()

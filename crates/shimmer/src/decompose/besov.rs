@@ -228,10 +228,19 @@ fn run(
     // The coefficient count tells whether the frame is redundant. The coefficient loop needs
     // a whole set; the signal loop none up front (`Transform::shrink_project` makes its own,
     // or, for curvelets, visits the bands a few at a time).
-    let (body, c): (Loop, Coefficients) = if domain == Domain::Auto && transform.coefficient_len() == f.len() {
-        (coefficient_loop, transform.new_coefficients())
-    } else {
-        (signal_loop, Coefficients::default())
+    // A frame that knows its count without allocating (the 3-D curvelets) gets a set only
+    // for the coefficient loop; for the others one set is made and counted, and it is either
+    // loop's own (as before `shrink_project`, so that their peak memory is unchanged).
+    let (body, c): (Loop, Coefficients) = match transform.coefficient_len() {
+        Some(n) if domain == Domain::Auto && n == f.len() => (coefficient_loop, transform.new_coefficients()),
+        Some(_) => (signal_loop, Coefficients::default()),
+        None => {
+            let c = transform.new_coefficients();
+            match domain == Domain::Auto && c.len() == f.len() {
+                true => (coefficient_loop, c),
+                false => (signal_loop, c),
+            }
+        }
     };
     progress.start(params.max_iterations as u64, "decompose");
     let LoopOut { mut u, mut v, changes } = body(f, c, transform, params, progress);

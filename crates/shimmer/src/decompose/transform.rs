@@ -34,10 +34,10 @@ pub trait Transform: Send + Sync {
     fn name(&self) -> String;
 
     /// Number of coefficients of this plan ([`Coefficients::len`] of
-    /// [`Transform::new_coefficients`]); a frame that knows it says so without allocating
-    /// them.
-    fn coefficient_len(&self) -> usize {
-        self.new_coefficients().len()
+    /// [`Transform::new_coefficients`]) when the frame knows it without allocating them;
+    /// `None` otherwise (the default: the caller makes one set and counts it).
+    fn coefficient_len(&self) -> Option<usize> {
+        None
     }
 
     /// The shrinkage projection in place, `x ← W*(S(W x))` with `S` applied to every band

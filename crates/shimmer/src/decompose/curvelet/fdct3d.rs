@@ -140,8 +140,8 @@ impl Transform for Curvelet3d {
         out.iter_mut().zip(&tmp).for_each(|(o, v)| *o = *v);
     }
 
-    fn coefficient_len(&self) -> usize {
-        self.plan.coefficient_len()
+    fn coefficient_len(&self) -> Option<usize> {
+        Some(self.plan.coefficient_len())
     }
 
     /// Band by band ([`WrapPlan::shrink_project_grid`]): one more volume and a group of

@@ -201,7 +201,7 @@ impl Detector {
         single: (ArrayView2<'_, f32>, &Threshold),
     ) -> Result<(Vec<u32>, Vec<u32>), Error> {
         let wide = components(&self.cleaned(integrated.0, integrated.1)?);
-        let own = components(&drop_small(&self.cleaned(single.0, single.1)?, self.params.min_area));
+        let own = without_small(components(&self.cleaned(single.0, single.1)?), self.params.min_area);
         let count = |l: &[u32]| l.iter().copied().max().unwrap_or(0) as usize + 1;
         // Each own region's integrated region: the smallest label it touches, 0 for none.
         let mut key = vec![0u32; count(&own)];
@@ -484,24 +484,19 @@ pub(super) struct Scale<'a> {
     pub motion: Option<(ArrayView2<'a, Complex>, ArrayView2<'a, Complex>)>,
 }
 
-/// The 0/255 mask without its 8-connected regions of fewer than `min_area` pixels.
-fn drop_small(mask: &image::GrayImage, min_area: usize) -> image::GrayImage {
-    use imageproc::region_labelling::{connected_components, Connectivity};
-    let labels = connected_components(mask, Connectivity::Eight, image::Luma([0u8]));
-    let mut area = vec![0usize; 1];
-    for &l in labels.as_raw() {
-        let l = l as usize;
-        if l >= area.len() {
-            area.resize(l + 1, 0);
-        }
-        area[l] += 1;
+/// A label image with its regions of fewer than `min_area` pixels set to 0 (the others keep
+/// their labels, so the numbering may have gaps).
+fn without_small(mut labels: Vec<u32>, min_area: usize) -> Vec<u32> {
+    let mut area = vec![0usize; labels.iter().copied().max().unwrap_or(0) as usize + 1];
+    for &l in &labels {
+        area[l as usize] += 1;
     }
-    let kept = labels
-        .as_raw()
-        .iter()
-        .map(|&l| if l != 0 && area[l as usize] >= min_area { 255 } else { 0 })
-        .collect();
-    image::GrayImage::from_raw(mask.width(), mask.height(), kept).expect("same size as the mask")
+    for l in &mut labels {
+        if area[*l as usize] < min_area {
+            *l = 0;
+        }
+    }
+    labels
 }
 
 /// The 8-connected components of a 0/255 mask, numbered `1 …` in the raster order of their

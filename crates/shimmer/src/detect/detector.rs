@@ -7,6 +7,7 @@ use ndarray::{Array2, ArrayView2, ArrayView3, Axis};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::group::{cored, group_by_flow, split_incoherent};
 use super::regions::{hysteresis, labelled_regions, mask_to_array, Morphology};
 use super::threshold::{robust_thresholds, thresholds, FieldStats, Statistics, Threshold};
 use super::{DetectParams, Error};
@@ -124,17 +125,18 @@ impl Detector {
 
     /// [`Detector::region_labels`] of a field detected from two scales
     /// ([`Detector::detect_scales`]): with refinement and `single` (the field's own magnitude
-    /// and threshold), the regions of both refined masks, numbered in the order the
-    /// detections come (the field's own regions first).
+    /// and threshold, with the field's own values it is the magnitude of), the regions of
+    /// both refined masks, numbered in the order the detections come (the field's own
+    /// regions first).
     pub fn scale_labels(
         &self,
         integrated: (ArrayView2<'_, f32>, &Threshold),
-        single: Option<(ArrayView2<'_, f32>, &Threshold)>,
+        single: Option<(ArrayView2<'_, f32>, &Threshold, ArrayView2<'_, Complex>)>,
     ) -> Result<(Array2<u32>, Vec<crate::core::BBox>), Error> {
         match single.filter(|_| self.refines()) {
             None => self.region_labels(integrated.0, integrated.1),
-            Some(single) => {
-                let (sharp, rest) = self.refined_labels(integrated, single)?;
+            Some((m, t, z)) => {
+                let (sharp, rest) = self.refined_labels(integrated, (m, t), Some(z))?;
                 Ok(labelled(&[&sharp, &rest], integrated.0.dim()))
             }
         }
@@ -192,16 +194,22 @@ impl Detector {
 
     /// The two label images of a refined detection ([`DetectParams::refine`]), numbered as
     /// [`labelled_regions`] wants them: the regions of the field's own cleaned mask (`single`,
-    /// those of at least `min_area` pixels) that touch the integrated mask, grouped by the
-    /// integrated region they touch (one that touches several goes with the first in label
-    /// order), and the integrated regions that none of those touches.
+    /// those of at least `min_area` pixels; with `field`, its own values, those whose flow
+    /// points two ways split by [`split_incoherent`]) that touch the integrated mask, grouped
+    /// by the integrated region they touch (one that touches several goes with the first in
+    /// label order) and, with `field`, by flow ([`group_by_flow`]), and the integrated regions
+    /// that none of those touches.
     fn refined_labels(
         &self,
         integrated: (ArrayView2<'_, f32>, &Threshold),
         single: (ArrayView2<'_, f32>, &Threshold),
+        field: Option<ArrayView2<'_, Complex>>,
     ) -> Result<(Vec<u32>, Vec<u32>), Error> {
         let wide = components(&self.cleaned(integrated.0, integrated.1)?);
-        let own = without_small(components(&self.cleaned(single.0, single.1)?), self.params.min_area);
+        let mut own = without_small(components(&self.cleaned(single.0, single.1)?), self.params.min_area);
+        if let Some(z) = field {
+            split_incoherent(&mut own, z, self.params.min_area, self.params.split_coherence);
+        }
         let count = |l: &[u32]| l.iter().copied().max().unwrap_or(0) as usize + 1;
         // Each own region's integrated region: the smallest label it touches, 0 for none.
         let mut key = vec![0u32; count(&own)];
@@ -210,42 +218,17 @@ impl Detector {
                 key[o as usize] = w;
             }
         }
-        // Grouped and renumbered in the raster order of each group's first pixel.
-        let mut group = vec![0u32; count(&wide)];
-        let mut next = 0u32;
-        let sharp: Vec<u32> = own
-            .iter()
-            .map(|&o| match key[o as usize] {
-                0 => 0,
-                k => {
-                    if group[k as usize] == 0 {
-                        next += 1;
-                        group[k as usize] = next;
-                    }
-                    group[k as usize]
-                }
-            })
-            .collect();
-        let mut touched = vec![false; group.len()];
+        // Grouped by integrated region and flow.
+        let of = group_by_flow(&own, &key, field, self.params.group_difference);
+        let mut sharp: Vec<u32> = own.iter().map(|&o| of[o as usize]).collect();
+        let mut touched = vec![false; count(&wide)];
         for (&s, &w) in sharp.iter().zip(&wide) {
             touched[w as usize] |= s != 0 && w != 0;
         }
-        let mut renumber = vec![0u32; group.len()];
-        let mut next = 0u32;
-        let rest = wide
-            .iter()
-            .map(|&w| {
-                if w == 0 || touched[w as usize] {
-                    return 0;
-                }
-                if renumber[w as usize] == 0 {
-                    next += 1;
-                    renumber[w as usize] = next;
-                }
-                renumber[w as usize]
-            })
-            .collect();
-        Ok((sharp, rest))
+        let mut rest: Vec<u32> = wide.iter().map(|&w| if touched[w as usize] { 0 } else { w }).collect();
+        cored(&mut sharp, single.0, self.params.core, self.params.min_area);
+        cored(&mut rest, integrated.0, self.params.core, self.params.min_area);
+        Ok((renumbered(&sharp), renumbered(&rest)))
     }
 
     /// The detections of one field from its two scales: with [`Detector::refines`] and
@@ -264,6 +247,7 @@ impl Detector {
                 let (sharp, rest) = self.refined_labels(
                     (integrated.magnitude, integrated.threshold),
                     (single.magnitude, single.threshold),
+                    single.field,
                 )?;
                 let mut out = self.detections_in(frame, &sharp, single.magnitude, single.threshold, single.motion);
                 out.extend(self.detections_in(
@@ -398,11 +382,13 @@ impl Detector {
                         magnitude: wide.view(),
                         threshold: &integrated.thresholds[i],
                         motion: planes,
+                        field: None,
                     },
                     sharp.as_ref().map(|(m, t)| Scale {
                         magnitude: m.view(),
                         threshold: t,
                         motion: field_motion,
+                        field: Some(flows.index_axis(Axis(0), i)),
                     }),
                 )
             })
@@ -482,6 +468,10 @@ pub(super) struct Scale<'a> {
     pub magnitude: ArrayView2<'a, f32>,
     pub threshold: &'a Threshold,
     pub motion: Option<(ArrayView2<'a, Complex>, ArrayView2<'a, Complex>)>,
+    /// The complex values `magnitude` is the magnitude of (the field's own cartoon), for the
+    /// refinement's flow rules ([`DetectParams::split_coherence`],
+    /// [`DetectParams::group_difference`]); `None` for the integrated scale.
+    pub field: Option<ArrayView2<'a, Complex>>,
 }
 
 /// A label image with its regions of fewer than `min_area` pixels set to 0 (the others keep
@@ -497,6 +487,23 @@ fn without_small(mut labels: Vec<u32>, min_area: usize) -> Vec<u32> {
         }
     }
     labels
+}
+
+/// `labels` (gaps allowed) renumbered `1 …` in the raster order of each label's first pixel,
+/// as [`labelled_regions`] wants them.
+fn renumbered(labels: &[u32]) -> Vec<u32> {
+    let mut to = vec![0u32; labels.iter().copied().max().unwrap_or(0) as usize + 1];
+    let mut next = 0u32;
+    labels
+        .iter()
+        .map(|&l| {
+            if l != 0 && to[l as usize] == 0 {
+                next += 1;
+                to[l as usize] = next;
+            }
+            to[l as usize]
+        })
+        .collect()
 }
 
 /// The 8-connected components of a 0/255 mask, numbered `1 …` in the raster order of their

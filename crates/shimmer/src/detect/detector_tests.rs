@@ -391,16 +391,25 @@ fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
 /// (3, 0) px/frame at rows 28–35 that moves 3 px to the right per field (from col 10), and the
 /// same volume as the optical flow (the camera flow zero), for region flows.
 fn fast_square(t: usize) -> FlowVolume {
-    let mut rng = Lcg(5);
+    moving_squares(t, 5, &[(28, 10, 3)])
+}
+
+/// 8 × 8 squares over noise in [−0.25, 0.25) px per component (an [`Lcg`] of `seed`): each
+/// `(top row, first column, step)` moves `step` px per field along the columns, with flow
+/// `(step, 0)` added inside it.
+fn moving_squares(t: usize, seed: u64, squares: &[(usize, i64, i64)]) -> FlowVolume {
+    let mut rng = Lcg(seed);
     let mut vol = FlowVolume::zeros(t, H, W);
     let planes = vol.as_complex_mut();
     for i in 0..t {
-        let c0 = 10 + 3 * i;
         for r in 0..H {
             for c in 0..W {
                 let mut z = Complex::new(0.5 * rng.next() - 0.25, 0.5 * rng.next() - 0.25);
-                if (28..36).contains(&r) && (c0..c0 + 8).contains(&c) {
-                    z += Complex::new(3.0, 0.0);
+                for &(top, left, step) in squares {
+                    let c0 = left + step * i as i64;
+                    if (top..top + 8).contains(&r) && (c0..c0 + 8).contains(&(c as i64)) {
+                        z += Complex::new(step as f32, 0.0);
+                    }
                 }
                 planes[[i, r, c]] = z;
             }
@@ -509,4 +518,75 @@ fn refinement_drops_a_fields_own_region_that_integration_does_not_confirm() {
         refined.detections
     );
     assert_eq!(refined.detections.iter().filter(|d| d.frame == 6).count(), 1);
+}
+
+/// Two 8 × 8 squares crossing: A in rows 24–31 moving (+2, 0) px per field from col 20, B in
+/// rows 32–39 moving (−2, 0) from col 68 (they pass each other at field 12, in touching rows).
+fn crossing_squares(t: usize) -> FlowVolume {
+    moving_squares(t, 9, &[(24, 20, 2), (32, 68, -2)])
+}
+
+#[test]
+fn crossing_objects_stay_two_detections_by_their_flow() {
+    // Integrating 9 fields smears each square over 32 px along its path, so from field 4 on
+    // the two smears touch and make one integrated region. Grouping every own region of an
+    // integrated region together (group_difference 2, no splitting: the rule before issue
+    // 14's flow rules) then gives one detection in fields 8–16; grouping by flow gives two,
+    // and in field 12, where the squares' columns coincide and their own regions join into
+    // one (touching rows; the closing of radius 2 joins them while they are within about
+    // 4 px, fields 9–15), the split by flow separates them again. In fields 8 and 16 (8 px
+    // apart) the own regions are separate, so grouping by flow alone gives two there. Each
+    // detection must be centred on its square within 1.5 px (the grown edge and the closing
+    // add at most a pixel a side) and carry its square's flow within 0.25 px (the noise's
+    // mean over 64 pixels is well under that).
+    let t = 25;
+    let vol = crossing_squares(t);
+    let zero = FlowVolume::zeros(t, H, W);
+    let motion = MotionVolumes {
+        image: &vol,
+        camera: &zero,
+    };
+    let run = |split_coherence: f64, group_difference: f64| {
+        let params = DetectParams {
+            integrate: 9,
+            split_coherence,
+            group_difference,
+            ..per_field()
+        };
+        Detector::new(params)
+            .unwrap()
+            .detect_flows_with(&vol, Some(motion))
+            .unwrap()
+    };
+    let field = |v: &VolumeDetections, i: usize| -> Vec<Detection> {
+        v.detections.iter().filter(|d| d.frame == i).cloned().collect()
+    };
+    let defaults = DetectParams::default();
+    let by_flow = run(defaults.split_coherence, defaults.group_difference);
+    let unsplit = run(0.0, defaults.group_difference);
+    let together = run(0.0, 2.0);
+    for i in 8..=16 {
+        assert_eq!(field(&together, i).len(), 1, "field {i}: {:#?}", field(&together, i));
+        if [8, 12, 16].contains(&i) {
+            assert_eq!(
+                field(&unsplit, i).len(),
+                if i == 12 { 1 } else { 2 },
+                "field {i}: {:#?}",
+                field(&unsplit, i)
+            );
+        }
+        let d = field(&by_flow, i);
+        assert_eq!(d.len(), 2, "field {i}: {d:#?}");
+        for (centre, vx) in [((20 + 2 * i + 4) as f64, 2.0), ((68 - 2 * i + 4) as f64, -2.0)] {
+            let row = if vx > 0.0 { 28.0 } else { 36.0 };
+            let found = d.iter().find(|d| (d.flow.unwrap().image.0 - vx).abs() <= 0.25);
+            let found = found.unwrap_or_else(|| panic!("field {i}: no detection moving {vx}: {d:#?}"));
+            assert!(
+                (found.centroid.0 - centre).abs() <= 1.5 && (found.centroid.1 - row).abs() <= 1.5,
+                "field {i}: {:?} against ({centre}, {row})",
+                found.centroid
+            );
+            assert!(found.flow.unwrap().image.1.abs() <= 0.25, "field {i}: {found:?}");
+        }
+    }
 }

@@ -36,6 +36,7 @@
 //! depend on the number of threads.
 
 mod detector;
+mod group;
 mod online;
 pub mod regions;
 pub mod threshold;
@@ -111,6 +112,29 @@ pub struct DetectParams {
     /// that order: the field's own regions, then the integrated ones, each in the raster order
     /// of its regions' first pixels.
     pub refine: bool,
+    /// With [`DetectParams::refine`] (ours, issue 14): a field's own region whose flow points
+    /// two ways, coherence `|Σ z| / Σ |z|` over its pixels below `split_coherence` (`z` the
+    /// field's own cartoon), is split in two by 2-means on its pixels' flow values; each half
+    /// of at least `min_area` pixels and at least this coherent becomes a region of its own,
+    /// and a half that is not is dropped (flow pointing every way: dust thrown up beside an
+    /// object), unless neither half is. Two objects that overlap while they cross come out as
+    /// two. In `[0, 1]`; 0 splits nothing. Default 0.6 (chosen on the tune split,
+    /// `docs/choices.md`, "Refinement by flow").
+    pub split_coherence: f64,
+    /// With [`DetectParams::refine`] (ours, issue 14): the field's own regions that touch one
+    /// integrated region become one detection only where they move alike, mean flows `z̄`
+    /// and the group's `ḡ` with `|z̄ − ḡ| ≤ group_difference · max(|z̄|, |ḡ|)`; otherwise they
+    /// are separate detections. Finite, ≥ 0; 2 or more groups every own region of an
+    /// integrated region (the rule before it). Default 1 (chosen on the tune split).
+    pub group_difference: f64,
+    /// With [`DetectParams::refine`] (ours, issue 14): each refined region keeps only its
+    /// core, the pixels whose magnitude is at least `core` times the region's peak (the
+    /// field's own magnitude for its own regions, the integrated one for the integrated
+    /// regions kept), and its box, centroid, area and region flows are the core's. A
+    /// low-passed region is wider than its object, and dust or spray thrown up beside an
+    /// object moves more slowly than the object. In `[0, 1)`; 0 keeps the whole region.
+    /// Default 0.5 (chosen on the tune split).
+    pub core: f64,
 }
 
 impl Default for DetectParams {
@@ -125,6 +149,9 @@ impl Default for DetectParams {
             statistics: Statistics::Robust,
             integrate: 15,
             refine: true,
+            split_coherence: 0.6,
+            group_difference: 1.0,
+            core: 0.5,
         }
     }
 }
@@ -146,6 +173,23 @@ impl DetectParams {
             if r > MAX_RADIUS {
                 return bad(name, r.to_string(), format!("must be at most {MAX_RADIUS}"));
             }
+        }
+        if !(0.0..=1.0).contains(&self.split_coherence) {
+            return bad(
+                "split_coherence",
+                self.split_coherence.to_string(),
+                "must be a number in [0, 1]".into(),
+            );
+        }
+        if !(self.group_difference.is_finite() && self.group_difference >= 0.0) {
+            return bad(
+                "group_difference",
+                self.group_difference.to_string(),
+                "must be a finite number ≥ 0".into(),
+            );
+        }
+        if !(0.0..1.0).contains(&self.core) {
+            return bad("core", self.core.to_string(), "must be a number in [0, 1)".into());
         }
         if self.min_area == 0 {
             return bad("min_area", "0".into(), "must be at least 1".into());
@@ -241,6 +285,27 @@ mod tests {
                     ..Default::default()
                 },
                 "min_area = 0",
+            ),
+            (
+                DetectParams {
+                    split_coherence: 1.5,
+                    ..Default::default()
+                },
+                "split_coherence = 1.5",
+            ),
+            (
+                DetectParams {
+                    group_difference: f64::NAN,
+                    ..Default::default()
+                },
+                "group_difference = NaN",
+            ),
+            (
+                DetectParams {
+                    core: 1.0,
+                    ..Default::default()
+                },
+                "core = 1",
             ),
         ] {
             let e = p.validate().unwrap_err().to_string();

@@ -236,11 +236,13 @@ impl OnlineDetector {
                         magnitude: magnitudes[k].view(),
                         threshold: &thresholds[k],
                         motion: planes,
+                        field: None,
                     },
                     own.as_ref().zip(own_thresholds.as_ref()).map(|((m, _), t)| Scale {
                         magnitude: m[k].view(),
                         threshold: &t[k],
                         motion: field_motion,
+                        field: Some(field.on.view()),
                     }),
                 )?;
                 let peak = field.on.iter().map(|z| z.norm()).fold(0.0, f32::max);

@@ -53,7 +53,9 @@ pub fn track_masks(out: &PipelineOutput, params: &DetectParams) -> Result<Vec<Ar
             let single = own_thresholds.as_ref().map(|th| (own(k), th[k]));
             let (regions, boxes) = detector.scale_labels(
                 (magnitude.view(), &out.threshold_stats[k]),
-                single.as_ref().map(|(m, th)| (m.view(), th)),
+                single
+                    .as_ref()
+                    .map(|(m, th)| (m.view(), th, on.as_complex().index_axis(ndarray::Axis(0), k))),
             )?;
             for &(id, bbox) in &states[k] {
                 if let Some(r) = boxes.iter().position(|b| *b == bbox) {

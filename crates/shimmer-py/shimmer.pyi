@@ -87,10 +87,10 @@ def flow_sequence(frames: Frames, method: Literal["tvl1", "hs", "dis"] = "tvl1",
     """Flows between consecutive frames, float32 (T − 1, H, W, 2)."""
 
 def camera_model(
-    flow: FlowArray, model: Literal["gaussian", "analytic", "polynomial", "none"] = "gaussian", **params: Any
+    flow: FlowArray, model: Literal["gaussian", "analytic", "polynomial", "segmented", "none"] = "gaussian", **params: Any
 ) -> Tuple[FlowArray, FlowArray]:
     """(M, V_c = V − M): the camera-motion flow of each field and the compensated flow.
-    params: the keys of ``[camera]`` (smoothing, region, fence)."""
+    params: the keys of ``[camera]`` (smoothing, region, fence, segments)."""
 
 def repair_outliers(flow: FlowArray, kappa: float = 5.0) -> Tuple[FlowArray, dict]:
     """Algorithm 3: (repaired volume, report) — fields with |M_i − M̃| > κ·S̃ interpolated

@@ -223,6 +223,9 @@ pub enum CameraArg {
     Analytic,
     /// Least-squares quadratic of the low-passed flow on inlier pixels.
     Polynomial,
+    /// The Gaussian low-pass fitted inside each region bounded by steps of the flow (near
+    /// layers: poles, billboards), the background's elsewhere ([camera.segments]).
+    Segmented,
     /// No camera motion.
     None,
 }
@@ -234,6 +237,7 @@ impl From<CameraArg> for shimmer::motion::CameraModel {
             CameraArg::Gaussian => M::Gaussian,
             CameraArg::Analytic => M::Analytic,
             CameraArg::Polynomial => M::Polynomial,
+            CameraArg::Segmented => M::Segmented,
             CameraArg::None => M::None,
         }
     }

@@ -118,6 +118,12 @@ simulate = { preset = "tiny", seed = 6, objects = 0 }
     // Simulated cases have masks: mIoU is measured, in [0, 1].
     let miou = s["miou"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&miou), "{miou}");
+    // And the camera model's EPE against the simulator's camera flow: on the background, a
+    // finite figure of some pixels at most (the tiny scene's hand-held camera moves 0.6
+    // px/frame); in the near layer none (the tiny scene has none: null).
+    let far = s["camera_epe_far"].as_f64().unwrap();
+    assert!(far > 0.0 && far < 2.0, "{far}");
+    assert!(s["camera_epe_near"].is_null(), "{s}");
 
     // The still case: boxes per frame, and the split summaries.
     let still = &e["cases"][1];

@@ -179,12 +179,14 @@ fn flow_sequence<'py>(
 /// flow : ndarray
 ///     The optical flow V: ``complex64 (T, H, W)`` (V_x + i·V_y) or ``float32 (T, H, W, 2)``,
 ///     or one field without T. Not modified.
-/// model : {"gaussian", "analytic", "polynomial", "none"}
+/// model : {"gaussian", "analytic", "polynomial", "segmented", "none"}
 ///     The paper's empirical Gaussian low-pass (default), Algorithm 1's rigid motion of eq. 1
-///     fitted in closed form, a quadratic fit, or no camera motion.
+///     fitted in closed form, a quadratic fit, the Gaussian fitted per depth segment, or no
+///     camera motion.
 /// **params
 ///     The keys of ``[camera]``: ``smoothing`` (a dict: σ as a fraction of each side,
-///     truncation), ``region``, ``fence``.
+///     truncation), ``region``, ``fence``, ``segments`` (a dict: ``step``, ``min_area``,
+///     ``refinements``, ``presmooth_px``).
 ///
 /// Returns
 /// -------

@@ -71,10 +71,9 @@ fn car_shadow_through_simulated_turbulence() {
         out.tracks.len(),
         out.timings
     );
-    // The issue's bound. Measured with the default temporal integration, refinement and its
-    // flow rules (issue 14): F1 0.987, MOTA 0.821 (eval/tune.toml's car-shadow-turb-s7, the
-    // same clip and seed); without the flow rules (eval/no-flow-rules.toml) F1 0.886, PPV
-    // 1.000, FNR 0.205 (3 tracks). With the per-field detector
+    // The issue's bound. Measured with the default temporal integration and refinement
+    // (issue 14): F1 0.886, PPV 1.000, FNR 0.205 (3 tracks); with the refinement's flow rules
+    // (eval/flow-rules.toml, off by default) 0.987. With the per-field detector
     // (`detect.integrate = 1`): F1 0.870, PPV 1.000 (3 tracks; 2 with the paper's threshold
     // statistics, `detect.statistics = "paper"`, which also gave 0.870); with turbulence seeds
     // 1, 2, 3 instead of 7 and the paper's statistics: 0.931, 0.960, 0.885, so seed 7 is no

@@ -1,5 +1,6 @@
 //! `shimmer eval`: the pipeline on every case of a manifest, scored, with a table per split.
 
+mod camera_epe;
 pub(crate) mod report;
 
 use shimmer_cli::eval::manifest;
@@ -114,6 +115,8 @@ struct Loaded {
     frames: Vec<Image>,
     truth: Option<Vec<MotRow>>,
     masks: Option<Vec<Array2<u32>>>,
+    /// The simulator's camera truth (simulated cases).
+    camera: Option<camera_epe::CameraTruth>,
     /// What identifies the frames, for the flow cache.
     key: serde_json::Value,
 }
@@ -160,9 +163,15 @@ fn load(case: &Case) -> anyhow::Result<Loaded> {
                 .into_iter()
                 .map(|f| f.mapv(|g| g.round().clamp(0.0, 255.0)))
                 .collect();
+            let camera = camera_epe::CameraTruth {
+                near_depth: sim.params.near_layer.map_or(1.0, |n| n.depth_ratio),
+                motions: sim.camera,
+                labels: sim.labels,
+            };
             Ok(Loaded {
                 truth: Some(track_rows(&sim.tracks)),
                 masks: Some(masks),
+                camera: Some(camera),
                 key: serde_json::to_value(params.as_ref())?,
                 frames,
             })
@@ -209,6 +218,7 @@ fn load(case: &Case) -> anyhow::Result<Loaded> {
                 frames,
                 truth,
                 masks,
+                camera: None,
                 key: serde_json::json!({
                     "sha256": fingerprint.sha256,
                     "read": read,
@@ -354,6 +364,12 @@ pub(crate) fn run_case(
             f
         }
     };
+    let t = Instant::now();
+    let camera_epe = match &loaded.camera {
+        Some(c) => Some(camera_epe::camera_epe(&flow, c, &pipeline.config().camera)?),
+        None => None,
+    };
+    stages.insert("camera_epe".to_string(), t.elapsed().as_secs_f64());
     let out = pipeline.run_on_flow(flow, flow_seconds, &NoProgress)?;
     for (stage, seconds) in &out.timings {
         stages.insert(stage.clone(), *seconds);
@@ -390,6 +406,10 @@ pub(crate) fn run_case(
             scores.insert("boxes_per_frame".into(), boxes as f64 / loaded.frames.len() as f64);
             scores.insert("track_boxes".into(), boxes as f64);
         }
+    }
+    if let Some((near, far)) = camera_epe {
+        scores.insert("camera_epe_near".into(), near);
+        scores.insert("camera_epe_far".into(), far);
     }
     stages.insert("score".to_string(), t.elapsed().as_secs_f64());
     crate::figures::save_png(

@@ -138,6 +138,8 @@ const OBJECT_COLUMNS: &[(&str, &str)] = &[
     ("LocA", "loca"),
     ("mIoU", "miou"),
     ("mDice", "mdice"),
+    ("cam EPE near", "camera_epe_near"),
+    ("cam EPE far", "camera_epe_far"),
 ];
 
 /// The tables: per split, the objects cases then the still cases, each followed by its mean,
@@ -147,7 +149,9 @@ pub fn markdown(manifest: &Path, results: &[CaseResult], summary: &Summary) -> S
         "# shimmer eval: {}\n\nF1, PPV, FNR: the paper's scores pooled over the frames (centre in box); \
          F1 per frame: the paper's convention (each frame's F1, averaged); MOTA, IDF1 at IoU ≥ 0.5; \
          HOTA, DetA, AssA, LocA as trackeval; mIoU, mDice of the reported tracks' regions where the \
-         case has masks. Still cases: reported track boxes per frame (nothing moves).\n",
+         case has masks; cam EPE near / far: the camera model's mean end-point error (px) against the \
+         simulator's camera-induced flow inside the near layer / on the background, objects left \
+         out (simulated cases). Still cases: reported track boxes per frame (nothing moves).\n",
         manifest.display()
     );
     for split in [Split::Tune, Split::Heldout] {

@@ -551,6 +551,7 @@ fn crossing_objects_stay_two_detections_by_their_flow() {
             integrate: 9,
             split_coherence,
             group_difference,
+            core: 0.5,
             ..per_field()
         };
         Detector::new(params)
@@ -561,9 +562,9 @@ fn crossing_objects_stay_two_detections_by_their_flow() {
     let field = |v: &VolumeDetections, i: usize| -> Vec<Detection> {
         v.detections.iter().filter(|d| d.frame == i).cloned().collect()
     };
-    let defaults = DetectParams::default();
-    let by_flow = run(defaults.split_coherence, defaults.group_difference);
-    let unsplit = run(0.0, defaults.group_difference);
+    // The flow rules as eval/flow-rules.toml turns them on (off by default).
+    let by_flow = run(0.6, 1.0);
+    let unsplit = run(0.0, 1.0);
     let together = run(0.0, 2.0);
     for i in 8..=16 {
         assert_eq!(field(&together, i).len(), 1, "field {i}: {:#?}", field(&together, i));

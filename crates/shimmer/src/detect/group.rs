@@ -188,9 +188,12 @@ pub(super) fn group_by_flow(
             continue;
         }
         let s = regions.as_ref().map_or_else(FlowSum::default, |r| r[label]);
+        // Two means never differ by more than twice the larger: `max_difference ≥ 2` is
+        // every region alike, decided without the floating-point test.
+        let by_flow = regions.is_some() && max_difference < 2.0;
         let joins = groups
             .iter_mut()
-            .find(|(gk, g, _)| *gk == k && (regions.is_none() || alike(s.mean(), g.mean(), max_difference)));
+            .find(|(gk, g, _)| *gk == k && (!by_flow || alike(s.mean(), g.mean(), max_difference)));
         of[label] = match joins {
             Some((_, g, id)) => {
                 g.merge(&s);

@@ -118,14 +118,15 @@ pub struct DetectParams {
     /// of at least `min_area` pixels and at least this coherent becomes a region of its own,
     /// and a half that is not is dropped (flow pointing every way: dust thrown up beside an
     /// object), unless neither half is. Two objects that overlap while they cross come out as
-    /// two. In `[0, 1]`; 0 splits nothing. Default 0.6 (chosen on the tune split,
-    /// `docs/choices.md`, "Refinement by flow").
+    /// two. In `[0, 1]`; 0 splits nothing. Default 0 (off; 0.6 with the other flow rules on
+    /// scores best on the tune split, but fails the still-case bound on the held-out split:
+    /// `docs/choices.md`, "Refinement by flow"; `eval/flow-rules.toml` turns them on).
     pub split_coherence: f64,
     /// With [`DetectParams::refine`] (ours, issue 14): the field's own regions that touch one
     /// integrated region become one detection only where they move alike, mean flows `z̄`
     /// and the group's `ḡ` with `|z̄ − ḡ| ≤ group_difference · max(|z̄|, |ḡ|)`; otherwise they
     /// are separate detections. Finite, ≥ 0; 2 or more groups every own region of an
-    /// integrated region (the rule before it). Default 1 (chosen on the tune split).
+    /// integrated region. Default 2 (off; 1 with the other flow rules, `eval/flow-rules.toml`).
     pub group_difference: f64,
     /// With [`DetectParams::refine`] (ours, issue 14): each refined region keeps only its
     /// core, the pixels whose magnitude is at least `core` times the region's peak (the
@@ -133,7 +134,7 @@ pub struct DetectParams {
     /// regions kept), and its box, centroid, area and region flows are the core's. A
     /// low-passed region is wider than its object, and dust or spray thrown up beside an
     /// object moves more slowly than the object. In `[0, 1)`; 0 keeps the whole region.
-    /// Default 0.5 (chosen on the tune split).
+    /// Default 0 (off; 0.5 with the other flow rules, `eval/flow-rules.toml`).
     pub core: f64,
 }
 
@@ -149,9 +150,9 @@ impl Default for DetectParams {
             statistics: Statistics::Robust,
             integrate: 15,
             refine: true,
-            split_coherence: 0.6,
-            group_difference: 1.0,
-            core: 0.5,
+            split_coherence: 0.0,
+            group_difference: 2.0,
+            core: 0.0,
         }
     }
 }

@@ -11,6 +11,7 @@ use super::error::{Error, Result};
 use super::gaussian::{from_plane, to_plane, GaussianParams, GaussianSmoother};
 use super::polynomial;
 use super::rigid::RigidMotion;
+use super::segmented::{self, SegmentParams};
 use crate::core::{is_known_flow, Complex, Flow, FlowVolume};
 
 /// Which camera-motion model to subtract.
@@ -29,6 +30,11 @@ pub enum CameraModel {
     /// A least-squares quadratic of the low-passed flow on inlier pixels
     /// ([`super::polynomial`]).
     Polynomial,
+    /// The Gaussian low-pass fitted by normalised convolution inside each region of coherent
+    /// motion bounded by steps of the flow (near layers), the background's elsewhere:
+    /// `M(x) = Σ_y g(x − y) 1_R(y) V(y) / Σ_y g(x − y) 1_R(y)` for `x` in region `R`
+    /// ([`super::segmented`]).
+    Segmented,
 }
 
 impl CameraModel {
@@ -39,6 +45,7 @@ impl CameraModel {
             CameraModel::Gaussian => "gaussian",
             CameraModel::Analytic => "analytic",
             CameraModel::Polynomial => "polynomial",
+            CameraModel::Segmented => "segmented",
         }
     }
 }
@@ -58,6 +65,8 @@ pub struct CameraParams {
     /// The polynomial model's inlier fence: pixels with `|f| ≤ median + fence · IQR` are
     /// fitted. `> 0` (infinite keeps every pixel). Default 1.5 (Tukey's fence).
     pub fence: f64,
+    /// The segmented model's segmentation (see [`SegmentParams`]; `[camera.segments]`).
+    pub segments: SegmentParams,
 }
 
 impl Default for CameraParams {
@@ -67,6 +76,7 @@ impl Default for CameraParams {
             smoothing: GaussianParams::default(),
             region: AveragingRegion::Interior,
             fence: 1.5,
+            segments: SegmentParams::default(),
         }
     }
 }
@@ -107,6 +117,9 @@ impl Camera {
                 value: params.fence.to_string(),
                 reason: "must be > 0",
             });
+        }
+        if params.model == CameraModel::Segmented {
+            params.segments.validate()?;
         }
         let smoother = match params.model {
             CameraModel::None => None,
@@ -156,6 +169,11 @@ impl Camera {
                     .ok_or(Error::DegenerateFit { frame })?;
                 (q.plane(h, w), None, Some(q.inliers))
             }
+            (CameraModel::Segmented, Some(s)) => (
+                segmented::estimate_plane(s, &self.params.segments, plane, h, w),
+                None,
+                None,
+            ),
         })
     }
 
@@ -324,6 +342,8 @@ mod tests {
             (CameraModel::Analytic, 1e-3),
             (CameraModel::Polynomial, 1e-3),
             (CameraModel::Gaussian, 0.05),
+            // No steps in a rigid motion's flow: the Gaussian model (segmented::tests).
+            (CameraModel::Segmented, 0.05),
         ] {
             let params = CameraParams {
                 model,
@@ -400,5 +420,25 @@ mod tests {
         .unwrap_err();
         assert!(matches!(e, Error::FrameTooSmall { .. }), "{e}");
         assert!(e.to_string().contains("analytic"), "{e}");
+        // The segmented model's parameters are checked when it is planned.
+        let params = CameraParams {
+            model: CameraModel::Segmented,
+            segments: SegmentParams {
+                min_area: 0.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let e = Camera::new(30, 40, &params).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                Error::BadParameter {
+                    name: "segments.min_area",
+                    ..
+                }
+            ),
+            "{e}"
+        );
     }
 }

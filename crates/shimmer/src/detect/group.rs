@@ -82,13 +82,16 @@ pub(super) fn split_incoherent(
         return;
     }
     let all = sums(labels, field);
+    let split: Vec<u32> = (1..all.len())
+        .filter(|&l| all[l].area >= 2 * min_area.max(1) && all[l].coherence() < min_coherence)
+        .map(|l| l as u32)
+        .collect();
+    if split.is_empty() {
+        return;
+    }
     let mut next = all.len() as u32;
     let values: Vec<Complex> = field.iter().copied().collect();
-    for (label, s) in all.iter().enumerate().skip(1) {
-        if s.area < 2 * min_area.max(1) || s.coherence() >= min_coherence {
-            continue;
-        }
-        let label = label as u32;
+    for label in split {
         let pixels: Vec<usize> = (0..labels.len()).filter(|&p| labels[p] == label).collect();
         let mut halves = two_means(&pixels, &values);
         if halves[0] == 1 {

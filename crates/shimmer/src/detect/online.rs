@@ -178,11 +178,7 @@ impl OnlineDetector {
                 self.detector.magnitude_of(&planes, i - lo)
             })
             .collect();
-        let stats = magnitudes
-            .par_iter()
-            .zip(first..ready)
-            .map(|(m, i)| FieldStats::of(i, m.view()))
-            .collect::<Result<Vec<_>, _>>()?;
+        let stats = field_stats(&magnitudes, first)?;
         let thresholds = pool_thresholds(&self.past, &magnitudes, &stats, &params);
         // With refinement, the fields' own magnitudes and thresholds too.
         let own: Option<(Vec<Array2<f32>>, Vec<FieldStats>)> = if self.detector.refines() {
@@ -190,11 +186,7 @@ impl OnlineDetector {
                 .into_par_iter()
                 .map(|i| at(i).on.mapv(|z| z.norm()))
                 .collect();
-            let sts = mags
-                .par_iter()
-                .zip(first..ready)
-                .map(|(m, i)| FieldStats::of(i, m.view()))
-                .collect::<Result<Vec<_>, _>>()?;
+            let sts = field_stats(&mags, first)?;
             Some((mags, sts))
         } else {
             None
@@ -304,6 +296,15 @@ fn keep_past(
             past.pop_front();
         }
     }
+}
+
+/// The summary statistics of consecutive fields' magnitudes, the first being field `first`.
+fn field_stats(magnitudes: &[Array2<f32>], first: usize) -> Result<Vec<FieldStats>, Error> {
+    magnitudes
+        .par_iter()
+        .zip(first..first + magnitudes.len())
+        .map(|(m, i)| FieldStats::of(i, m.view()))
+        .collect()
 }
 
 #[cfg(test)]

@@ -246,7 +246,8 @@ impl CameraMotion for StepCamera {
 /// ``max_misses`` misses. ``Tracker(**params)`` takes the keys of ``[track]``: ``model``,
 /// ``gate``, ``min_hits``, ``max_misses``, ``measurement_noise``, ``position_noise``,
 /// ``velocity_noise``, ``acceleration_noise``, ``initial_velocity_std``,
-/// ``initial_acceleration_std``, ``camera_aware``, ``report_coasting``.
+/// ``initial_acceleration_std``, ``camera_aware``, ``report_coasting``, ``size_gate``,
+/// ``merge_overlap``, ``reid_frames``.
 #[pyclass(name = "Tracker", module = "shimmer")]
 struct PyTracker {
     inner: Option<Tracker>,

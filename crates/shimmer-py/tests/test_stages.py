@@ -135,6 +135,11 @@ def test_the_tracker_fed_frame_by_frame_and_the_motion_check_give_the_pipelines_
         t.step(r.detections[:1])
     with pytest.raises(ValueError, match=r"tracker parameter gate = 0: must be a finite number > 0"):
         shimmer.Tracker(gate=0)
+    # The identity options (issue 14 item 6) are keys too, validated like the others.
+    t = shimmer.Tracker(size_gate=0.5, merge_overlap=0.5, reid_frames=10)
+    assert (t.params["size_gate"], t.params["merge_overlap"], t.params["reid_frames"]) == (0.5, 0.5, 10)
+    with pytest.raises(ValueError, match=r"tracker parameter merge_overlap = 2: must be a number in \[0, 1\]"):
+        shimmer.Tracker(merge_overlap=2.0)
 
 
 def test_camera_aware_tracking_takes_the_camera_flow_of_each_step(detect_run):

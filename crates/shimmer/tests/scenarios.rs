@@ -71,8 +71,9 @@ fn car_shadow_through_simulated_turbulence() {
         out.tracks.len(),
         out.timings
     );
-    // The issue's bound. Measured with the default temporal integration and refinement
-    // (issue 14): F1 0.886, PPV 1.000, FNR 0.205 (3 tracks); with the refinement's flow rules
+    // The issue's bound. Measured with the default size-scaled tracker gate (issue 14 item 6):
+    // F1 1.000, PPV 1.000, FNR 0.000 (1 track). Before it, with the default temporal integration
+    // and refinement (issue 14): F1 0.886, PPV 1.000, FNR 0.205 (3 tracks); with the refinement's flow rules
     // (eval/flow-rules.toml, off by default) 0.987. With the per-field detector
     // (`detect.integrate = 1`): F1 0.870, PPV 1.000 (3 tracks; 2 with the paper's threshold
     // statistics, `detect.statistics = "paper"`, which also gave 0.870); with turbulence seeds

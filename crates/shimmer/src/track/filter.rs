@@ -228,8 +228,8 @@ pub fn motion_check(tracks: Vec<Track>, params: &FilterParams) -> Result<Vec<Tra
 /// run over the same frames.
 ///
 /// The order is rebuilt from the tracker's rules: a track is confirmed at its
-/// `min_hits`-th match and followed until `max_misses` frames after its last match (or the
-/// last step); while followed it is checked after every step on its matches so far, and kept
+/// `min_hits`-th match and followed until `max_misses + reid_frames` frames after its last
+/// match (or the last step); while followed it is checked after every step on its matches so far, and kept
 /// at the first that passes with [`FilterParams::accept_travel`]; otherwise it is decided on
 /// its whole life when it ends. Within one step, followed tracks are kept before ended ones and
 /// in the order they were born (ties: the order given); tracks still followed at the last step
@@ -255,7 +255,7 @@ pub fn replay_online(
         };
         let confirm_at = tracker.min_hits.max(1).min(matched.len()) - 1;
         let confirmed = matched[confirm_at].frame;
-        let end = last.frame + tracker.max_misses + 1;
+        let end = last.frame + tracker.max_misses + tracker.reid_frames + 1;
         let (end_step, together) = if end > last_frame {
             (usize::MAX, confirmed)
         } else {
@@ -531,6 +531,7 @@ mod tests {
         // some at the end), static patches with turbulent flow, and clutter, over 60 frames:
         // the online filter fed step by step and the replay over the finished tracks must keep
         // the same tracks with the same identifiers and states, exactly (same arithmetic).
+        let mut reidentified = 0;
         for seed in 1..6u64 {
             let mut rng = Lcg(seed);
             let mut dets: Vec<Vec<Detection>> = vec![Vec::new(); 60];
@@ -554,10 +555,25 @@ mod tests {
                     at.push(det(k, x + 0.5 * rng.next(), y + 0.5 * rng.next(), flow, (0.0, 0.0)));
                 }
             }
-            for coasting in [false, true] {
+            // The identity options too (issue 14 item 6): with one coasting frame, a track is
+            // lost at every gap of two frames or more and re-identified, ending up to 6 frames
+            // after its last match.
+            let identity = TrackerParams {
+                max_misses: 1,
+                reid_frames: 6,
+                size_gate: 0.5,
+                merge_overlap: 0.5,
+                ..TrackerParams::default()
+            };
+            for (coasting, base) in [
+                (false, TrackerParams::default()),
+                (true, TrackerParams::default()),
+                (false, identity.clone()),
+                (true, identity),
+            ] {
                 let tp = TrackerParams {
                     report_coasting: coasting,
-                    ..TrackerParams::default()
+                    ..base
                 };
                 let params = FilterParams::default();
                 let (mut online, mut plain) = (Tracker::new(tp.clone()).unwrap(), Tracker::new(tp.clone()).unwrap());
@@ -582,11 +598,25 @@ mod tests {
                 let ids: Vec<u64> = replayed.iter().map(|t| t.id).collect();
                 assert_eq!(ids, got.keys().copied().collect::<Vec<_>>(), "seed {seed}");
                 assert!(!got.is_empty(), "seed {seed}: something is kept");
+                if tp.reid_frames > 0 && !coasting {
+                    // Re-identifications: matched states more than max_misses + 1 frames
+                    // apart in one kept track.
+                    let gap = tp.max_misses + 1;
+                    reidentified += got
+                        .values()
+                        .flat_map(|st| st.windows(2))
+                        .filter(|w| w[1].frame - w[0].frame > gap)
+                        .count();
+                }
                 for t in &replayed {
                     assert_eq!(t.states, got[&t.id], "seed {seed}, coasting {coasting}, track {}", t.id);
                 }
             }
         }
+        assert!(
+            reidentified > 0,
+            "the identity options were exercised: no track re-identified"
+        );
     }
 
     #[test]

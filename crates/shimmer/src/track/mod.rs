@@ -99,6 +99,28 @@ pub struct TrackerParams {
     /// (states with `matched = false`, the last box moved to the predicted position).
     /// Default false: only matched frames are reported.
     pub report_coasting: bool,
+    /// Size-scaled gate (issue 14 item 6): a track's gate is the larger of
+    /// [`TrackerParams::gate`] and this multiple of the larger side of its last matched box, so
+    /// that a large object, whose centroid jumps by a fraction of its size as its region
+    /// changes shape, stays paired. Finite, ≥ 0; 0 turns it off. Default 0.5, chosen on the
+    /// tune split (see `docs/choices.md`, "Identity").
+    pub size_gate: f64,
+    /// Overlap-aware association (issue 14 item 6): before the assignment, the detections
+    /// that lie at least this fraction of their box's area inside one confirmed track's
+    /// predicted box (its last box moved to the prediction), and inside no other's, are joined
+    /// into one detection when there are several of them (the union box; the area-weighted
+    /// centroid and region flow; the largest score). A large object that the detector splits
+    /// into parts then stays one track. In `[0, 1]`; 0 turns it off. Default 0.
+    pub merge_overlap: f64,
+    /// Re-identification (issue 14 item 6): a confirmed track that has missed more than
+    /// [`TrackerParams::max_misses`] frames is kept, lost (out of the first assignment, no
+    /// coasting states), for up to this many more frames. After the first assignment, the
+    /// detections left over are assigned to the confirmed tracks left over that have missed a
+    /// frame or more (coasting or lost), on the distance from a track's last matched position
+    /// carried by its velocity then to this frame, within the track's gate: an object lost
+    /// for a few frames, or whose Kalman prediction ran off, keeps its identifier. Default 0
+    /// (off). A track then ends, and is handed out, up to this many frames later.
+    pub reid_frames: usize,
 }
 
 impl Default for TrackerParams {
@@ -116,6 +138,9 @@ impl Default for TrackerParams {
             initial_acceleration_std: 1.0,
             camera_aware: false,
             report_coasting: false,
+            size_gate: 0.5,
+            merge_overlap: 0.0,
+            reid_frames: 0,
         }
     }
 }
@@ -148,6 +173,16 @@ impl TrackerParams {
         }
         if self.min_hits == 0 {
             return bad("min_hits", "0".into(), "must be at least 1");
+        }
+        if !(self.size_gate.is_finite() && self.size_gate >= 0.0) {
+            return bad("size_gate", self.size_gate.to_string(), "must be a finite number ≥ 0");
+        }
+        if !(0.0..=1.0).contains(&self.merge_overlap) {
+            return bad(
+                "merge_overlap",
+                self.merge_overlap.to_string(),
+                "must be a number in [0, 1]",
+            );
         }
         Ok(())
     }
@@ -329,5 +364,15 @@ mod tests {
             ..TrackerParams::default()
         };
         assert!(p.validate().unwrap_err().to_string().contains("velocity_noise = NaN"));
+        let p = TrackerParams {
+            size_gate: -1.0,
+            ..TrackerParams::default()
+        };
+        assert!(p.validate().unwrap_err().to_string().contains("size_gate = -1"));
+        let p = TrackerParams {
+            merge_overlap: 1.5,
+            ..TrackerParams::default()
+        };
+        assert!(p.validate().unwrap_err().to_string().contains("merge_overlap = 1.5"));
     }
 }

@@ -3,7 +3,7 @@
 
 use super::kalman::{Kalman, Noise};
 use super::{assign, CameraMotion, Error, TrackerParams};
-use crate::core::{BBox, Detection, Measurement, Track, TrackState};
+use crate::core::{BBox, Detection, Measurement, RegionFlow, Track, TrackState};
 
 /// A track being followed.
 #[derive(Debug, Clone)]
@@ -154,14 +154,25 @@ impl Tracker {
         }
         self.last_frame = Some(frame);
 
-        // Assignment on centroid distance, gated.
+        // Large objects split by the detector are joined under their track's box.
+        let joined;
+        let detections = if self.params.merge_overlap > 0.0 {
+            joined = self.join_parts(frame, detections);
+            joined.as_slice()
+        } else {
+            detections
+        };
+
+        // Assignment on centroid distance, gated; lost tracks take no part.
         let (nt, nd) = (self.live.len(), detections.len());
         let mut cost = vec![f64::NAN; nt * nd];
         for (i, t) in self.live.iter().enumerate() {
-            let (px, py) = t.filter.position();
+            if self.lost(t) {
+                continue;
+            }
+            let at = t.filter.position();
             for (j, d) in detections.iter().enumerate() {
-                let dist = (d.centroid.0 - px).hypot(d.centroid.1 - py);
-                if dist <= self.params.gate {
+                if let Some(dist) = self.admits(t, at, d) {
                     cost[i * nd + j] = dist;
                 }
             }
@@ -173,11 +184,19 @@ impl Tracker {
             track_match[i] = Some(j);
             det_used[j] = true;
         }
+        if self.params.reid_frames > 0 {
+            let track_free: Vec<bool> = track_match.iter().map(Option::is_none).collect();
+            let det_free: Vec<bool> = det_used.iter().map(|u| !u).collect();
+            for (i, j) in self.reidentify(frame, detections, &track_free, &det_free) {
+                track_match[i] = Some(j);
+                det_used[j] = true;
+            }
+        }
 
         let mut kept = Vec::with_capacity(nt + nd);
         for (t, m) in std::mem::take(&mut self.live).into_iter().zip(track_match) {
             match m {
-                Some(j) => kept.push(self.matched(t, frame, &detections[j])),
+                Some(j) => kept.push(matched(t, frame, &detections[j])),
                 None => {
                     if let Some(t) = self.missed(t, frame) {
                         kept.push(t);
@@ -196,12 +215,114 @@ impl Tracker {
                 last_box: d.bbox,
             };
             t.states.push(state(frame, d.bbox, &t.filter, Some(d)));
-            if self.params.min_hits <= 1 {
-                t.id = Some(self.take_id());
-            }
             self.live.push(t);
         }
+        // Tracks confirmed in this frame get their identifiers, in the order of the tracks.
+        for i in 0..self.live.len() {
+            if self.live[i].id.is_none() && self.live[i].hits >= self.params.min_hits {
+                self.live[i].id = Some(self.take_id());
+            }
+        }
         Ok(())
+    }
+
+    /// The distance from `at`, where track `t` is expected, to detection `d` when `d` lies
+    /// within the track's gate: the fixed gate, or the size-scaled one
+    /// ([`TrackerParams::size_gate`]) when larger.
+    fn admits(&self, t: &Live, at: (f64, f64), d: &Detection) -> Option<f64> {
+        let dist = (d.centroid.0 - at.0).hypot(d.centroid.1 - at.1);
+        let size = t.last_box.width.max(t.last_box.height);
+        (dist <= self.params.gate.max(self.params.size_gate * size)).then_some(dist)
+    }
+
+    /// Whether a confirmed track is lost: past its coasting frames, kept only for
+    /// re-identification.
+    fn lost(&self, t: &Live) -> bool {
+        t.misses > self.params.max_misses
+    }
+
+    /// Re-identification, a second assignment after the first
+    /// ([`TrackerParams::reid_frames`]): the detections left over against the confirmed
+    /// tracks left over that have missed a frame or more, on the distance from a track's last
+    /// matched position carried by its velocity then to this frame, within the track's gate.
+    /// Returns the pairs `(track, detection)`.
+    fn reidentify(
+        &self,
+        frame: usize,
+        detections: &[Detection],
+        track_free: &[bool],
+        det_free: &[bool],
+    ) -> Vec<(usize, usize)> {
+        let tracks: Vec<usize> = (0..self.live.len())
+            .filter(|&i| track_free[i] && self.live[i].id.is_some())
+            .collect();
+        let dets: Vec<usize> = (0..detections.len()).filter(|&j| det_free[j]).collect();
+        if tracks.is_empty() || dets.is_empty() {
+            return Vec::new();
+        }
+        let mut cost = vec![f64::NAN; tracks.len() * dets.len()];
+        for (a, &i) in tracks.iter().enumerate() {
+            let t = &self.live[i];
+            let Some(last) = t.states.iter().rev().find(|s| s.matched) else {
+                continue;
+            };
+            let gap = (frame - last.frame) as f64;
+            let (lx, ly) = last.measurement.map_or(last.position, |m| m.centroid);
+            let at = (lx + last.velocity.0 * gap, ly + last.velocity.1 * gap);
+            for (b, &j) in dets.iter().enumerate() {
+                if let Some(dist) = self.admits(t, at, &detections[j]) {
+                    cost[a * dets.len() + b] = dist;
+                }
+            }
+        }
+        assign(tracks.len(), dets.len(), &cost)
+            .into_iter()
+            .map(|(a, b)| (tracks[a], dets[b]))
+            .collect()
+    }
+
+    /// The detections with those that lie inside one confirmed track's predicted box (and no
+    /// other's) joined into one per track ([`TrackerParams::merge_overlap`]); the others as
+    /// given, in their order, the joined ones where their first part was.
+    fn join_parts(&self, frame: usize, detections: &[Detection]) -> Vec<Detection> {
+        let boxes: Vec<BBox> = self
+            .live
+            .iter()
+            .filter(|t| t.id.is_some() && !self.lost(t))
+            .map(|t| {
+                let (x, y) = t.filter.position();
+                BBox::centred(x, y, t.last_box.width, t.last_box.height)
+            })
+            .collect();
+        // The one track box each detection lies inside, if exactly one.
+        let owner: Vec<Option<usize>> = detections
+            .iter()
+            .map(|d| {
+                let area = d.bbox.width * d.bbox.height;
+                let mut inside = boxes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, b)| area > 0.0 && intersection(b, &d.bbox) >= self.params.merge_overlap * area);
+                match (inside.next(), inside.next()) {
+                    (Some((k, _)), None) => Some(k),
+                    _ => None,
+                }
+            })
+            .collect();
+        let mut out: Vec<Detection> = Vec::with_capacity(detections.len());
+        let mut slot: Vec<Option<usize>> = vec![None; boxes.len()];
+        for (d, o) in detections.iter().zip(&owner) {
+            match o.and_then(|k| slot[k].map(|s| (k, s))) {
+                Some((_, s)) => out[s] = joined(&out[s], d, frame),
+                None => {
+                    if let Some(k) = *o {
+                        slot[k] = Some(out.len());
+                    }
+                    out.push(d.clone());
+                }
+            }
+        }
+        out
     }
 
     fn take_id(&mut self) -> u64 {
@@ -210,25 +331,16 @@ impl Tracker {
         id
     }
 
-    fn matched(&mut self, mut t: Live, frame: usize, d: &Detection) -> Live {
-        t.filter.update(d.centroid);
-        t.hits += 1;
-        t.misses = 0;
-        t.last_box = d.bbox;
-        t.states.push(state(frame, d.bbox, &t.filter, Some(d)));
-        if t.id.is_none() && t.hits >= self.params.min_hits {
-            t.id = Some(self.take_id());
-        }
-        t
-    }
-
-    /// A track without a match this frame: kept (coasting) or ended.
+    /// A track without a match this frame: kept (coasting or lost) or ended.
     fn missed(&mut self, mut t: Live, frame: usize) -> Option<Live> {
         t.misses += 1;
         let id = t.id?; // a tentative track is dropped at its first miss
-        if t.misses > self.params.max_misses {
+        if t.misses > self.params.max_misses + self.params.reid_frames {
             self.end(id, t.states);
             return None;
+        }
+        if self.lost(&t) {
+            return Some(t);
         }
         let (x, y) = t.filter.position();
         let b = BBox::centred(x, y, t.last_box.width, t.last_box.height);
@@ -271,6 +383,49 @@ impl Tracker {
         // Identifiers in the order of confirmation, from 1.
         self.done.sort_by_key(|t| t.id);
         self.done
+    }
+}
+
+/// Track `t` matched to detection `d` in `frame`.
+fn matched(mut t: Live, frame: usize, d: &Detection) -> Live {
+    t.filter.update(d.centroid);
+    t.hits += 1;
+    t.misses = 0;
+    t.last_box = d.bbox;
+    t.states.push(state(frame, d.bbox, &t.filter, Some(d)));
+    t
+}
+
+/// Area of the intersection of two boxes.
+fn intersection(a: &BBox, b: &BBox) -> f64 {
+    let w = a.right().min(b.right()) - a.left.max(b.left);
+    let h = a.bottom().min(b.bottom()) - a.top.max(b.top);
+    w.max(0.0) * h.max(0.0)
+}
+
+/// Detections `a` and `b` of `frame` joined as one: the union box, the area-weighted centroid
+/// and region flow (a flow only where both have one), the larger score.
+fn joined(a: &Detection, b: &Detection, frame: usize) -> Detection {
+    let (wa, wb) = (a.area as f64, b.area as f64);
+    let total = (wa + wb).max(f64::MIN_POSITIVE);
+    let mix = |p: (f64, f64), q: (f64, f64)| ((p.0 * wa + q.0 * wb) / total, (p.1 * wa + q.1 * wb) / total);
+    let left = a.bbox.left.min(b.bbox.left);
+    let top = a.bbox.top.min(b.bbox.top);
+    let right = a.bbox.right().max(b.bbox.right());
+    let bottom = a.bbox.bottom().max(b.bbox.bottom());
+    Detection {
+        frame,
+        centroid: mix(a.centroid, b.centroid),
+        bbox: BBox::new(left, top, right - left, bottom - top),
+        area: a.area + b.area,
+        score: a.score.max(b.score),
+        flow: match (a.flow, b.flow) {
+            (Some(f), Some(g)) => Some(RegionFlow {
+                image: mix(f.image, g.image),
+                camera: mix(f.camera, g.camera),
+            }),
+            _ => None,
+        },
     }
 }
 

@@ -286,3 +286,121 @@ fn matched_states_carry_their_detection_and_coasting_states_none() {
     }
     assert_eq!(tracks[0].states.len(), 12, "frame 6 coasted and is reported");
 }
+
+/// A detection with a `w` × `h` box centred on its centroid and an area of the box's.
+fn sized(frame: usize, x: f64, y: f64, w: f64, h: f64) -> Detection {
+    Detection {
+        bbox: BBox::centred(x, y, w, h),
+        area: (w * h) as usize,
+        ..det(frame, x, y)
+    }
+}
+
+#[test]
+fn size_gate_keeps_a_large_object_whose_centroid_jumps() {
+    // A 60 × 60 px object moving 2 px/frame whose region gains a side at frame 10: from then
+    // on its centroid lies 30 px further right. The fixed 25 px gate loses it (a second
+    // track starts, the first ends), a gate of 0.6 × 60 = 36 px keeps it.
+    let dets: Vec<Detection> = (0..30)
+        .map(|k| {
+            let x = 60.0 + 2.0 * k as f64 + if k >= 10 { 30.0 } else { 0.0 };
+            sized(k, x, 80.0, 60.0, 60.0)
+        })
+        .collect();
+    let fixed = TrackerParams {
+        size_gate: 0.0,
+        ..TrackerParams::default()
+    };
+    assert_eq!(track_detections(&dets, 30, &fixed, None).unwrap().len(), 2);
+    let scaled = TrackerParams {
+        size_gate: 0.6,
+        ..TrackerParams::default()
+    };
+    let tracks = track_detections(&dets, 30, &scaled, None).unwrap();
+    assert_eq!(tracks.len(), 1);
+    assert_eq!(tracks[0].states.len(), 30);
+    // A small object (8 × 6 px) gets no wider gate: the same jump still splits its track.
+    let small: Vec<Detection> = dets.iter().map(|d| det(d.frame, d.centroid.0, d.centroid.1)).collect();
+    assert_eq!(track_detections(&small, 30, &scaled, None).unwrap().len(), 2);
+}
+
+#[test]
+fn parts_of_a_tracked_object_are_joined_into_one_detection() {
+    // A 40 × 20 px object moving 2 px/frame, seen whole for 10 frames, then split by the
+    // detector into its left and right halves (two 20 × 20 detections 20 px apart) for 10.
+    let mut dets = Vec::new();
+    for k in 0..20 {
+        let x = 50.0 + 2.0 * k as f64;
+        if k < 10 {
+            dets.push(sized(k, x, 60.0, 40.0, 20.0));
+        } else {
+            dets.push(sized(k, x - 10.0, 60.0, 20.0, 20.0));
+            dets.push(sized(k, x + 10.0, 60.0, 20.0, 20.0));
+        }
+    }
+    // Without joining, the track follows one half and the other half becomes a track.
+    let apart = track_detections(&dets, 20, &TrackerParams::default(), None).unwrap();
+    assert_eq!(apart.len(), 2);
+    let params = TrackerParams {
+        merge_overlap: 0.5,
+        ..TrackerParams::default()
+    };
+    let tracks = track_detections(&dets, 20, &params, None).unwrap();
+    assert_eq!(tracks.len(), 1);
+    let t = &tracks[0];
+    assert_eq!(t.states.len(), 20);
+    // The joined detection is the union of the halves: the whole object's box and centroid
+    // (exact up to rounding: the halves are equal, so the area-weighted mean is the midpoint).
+    for s in &t.states[10..] {
+        let x = 50.0 + 2.0 * s.frame as f64;
+        let m = s.measurement.unwrap();
+        assert!((m.centroid.0 - x).abs() < 1e-9, "{s:?}");
+        assert!((s.bbox.width - 40.0).abs() < 1e-9 && (s.bbox.height - 20.0).abs() < 1e-9);
+    }
+    // Parts of two tracked objects are not joined across them: two objects 60 px apart, each
+    // split in frames 10–19, stay two tracks.
+    let mut two = dets.clone();
+    two.extend(
+        dets.iter()
+            .map(|d| sized(d.frame, d.centroid.0, 120.0, d.bbox.width, d.bbox.height)),
+    );
+    assert_eq!(track_detections(&two, 20, &params, None).unwrap().len(), 2);
+}
+
+#[test]
+fn a_track_lost_for_a_few_frames_keeps_its_identifier() {
+    // A target moving 2 px/frame, unseen in frames 8..8 + gap, reappearing `offset` px off
+    // its path.
+    let run = |gap: usize, offset: f64, params: &TrackerParams| {
+        let dets: Vec<Detection> = (0..40)
+            .filter(|&k| !(8..8 + gap).contains(&k))
+            .map(|k| {
+                let off = if k >= 8 + gap { offset } else { 0.0 };
+                det(k, 20.0 + 2.0 * k as f64 + off, 30.0)
+            })
+            .collect();
+        track_detections(&dets, 40, params, None).unwrap()
+    };
+    let reid = TrackerParams {
+        reid_frames: 10,
+        ..TrackerParams::default()
+    }; // max_misses 5: kept lost up to 15 misses
+       // A gap of 10 frames: two tracks by default, one with re-identification.
+    assert_eq!(run(10, 0.0, &TrackerParams::default()).len(), 2);
+    let t = run(10, 0.0, &reid);
+    assert_eq!(t.len(), 1);
+    assert_eq!((t[0].id, t[0].states.len()), (1, 30));
+    // With coasting reported, only the max_misses coasting frames are there, not the lost ones.
+    let coasting = TrackerParams {
+        report_coasting: true,
+        ..reid.clone()
+    };
+    let t = run(10, 0.0, &coasting);
+    assert_eq!(t.len(), 1);
+    assert_eq!(t[0].states.iter().filter(|s| !s.matched).count(), 5);
+    // Reappearing 40 px off its path (beyond the 25 px gate): a new track.
+    assert_eq!(run(10, 40.0, &reid).len(), 2);
+    // A gap of 16 frames (past max_misses + reid_frames = 15): a new track.
+    assert_eq!(run(15, 0.0, &reid).len(), 1);
+    assert_eq!(run(16, 0.0, &reid).len(), 2);
+}

@@ -161,7 +161,7 @@ def read_frames(
 class Tracker:
     """The Kalman + Hungarian tracker of §4.2, one frame at a time. params: the keys of
     ``[track]`` (model, gate, min_hits, max_misses, noise levels, camera_aware,
-    report_coasting, size_gate, merge_overlap, reid_frames)."""
+    report_coasting, size_gate, size_noise, merge_overlap, reid_frames)."""
 
     def __init__(self, **params: Any) -> None: ...
     def step(

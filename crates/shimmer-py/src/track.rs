@@ -247,7 +247,7 @@ impl CameraMotion for StepCamera {
 /// ``gate``, ``min_hits``, ``max_misses``, ``measurement_noise``, ``position_noise``,
 /// ``velocity_noise``, ``acceleration_noise``, ``initial_velocity_std``,
 /// ``initial_acceleration_std``, ``camera_aware``, ``report_coasting``, ``size_gate``,
-/// ``merge_overlap``, ``reid_frames``.
+/// ``size_noise``, ``merge_overlap``, ``reid_frames``.
 #[pyclass(name = "Tracker", module = "shimmer")]
 struct PyTracker {
     inner: Option<Tracker>,

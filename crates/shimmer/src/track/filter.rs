@@ -562,6 +562,7 @@ mod tests {
                 max_misses: 1,
                 reid_frames: 6,
                 size_gate: 0.5,
+                size_noise: 0.1,
                 merge_overlap: 0.5,
                 ..TrackerParams::default()
             };

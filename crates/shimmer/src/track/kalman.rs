@@ -89,8 +89,12 @@ impl Kalman {
 
     /// Measurement update with a measured position (Joseph form, so `P` stays symmetric
     /// positive definite): `K = P Hᵀ (H P Hᵀ + R)⁻¹`, `x ← x + K (z − H x)`,
-    /// `P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`.
-    pub fn update(&mut self, z: (f64, f64)) {
+    /// `P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`. With `sigma`, this measurement's own noise
+    /// σ_m (`R = σ_m² I`), kept for later updates without one.
+    pub fn update(&mut self, z: (f64, f64), sigma: Option<f64>) {
+        if let Some(sigma) = sigma {
+            self.r = DMatrix::identity(2, 2) * sigma.powi(2);
+        }
         let n = self.x.len();
         let s = self.p.view((0, 0), (2, 2)) + &self.r;
         // S is R (positive definite) plus a covariance block: always invertible.
@@ -137,7 +141,7 @@ mod tests {
         for k in 1..=40 {
             let kf64 = f64::from(k);
             kf.predict((0.0, 0.0));
-            kf.update((3.0 + 2.0 * kf64 + 0.25 * kf64 * kf64, 5.0 - kf64));
+            kf.update((3.0 + 2.0 * kf64 + 0.25 * kf64 * kf64, 5.0 - kf64), None);
         }
         let (x, y) = kf.position();
         let (vx, vy) = kf.velocity();

@@ -105,6 +105,12 @@ pub struct TrackerParams {
     /// changes shape, stays paired. Finite, ≥ 0; 0 turns it off. Default 0.5, chosen on the
     /// tune split (see `docs/choices.md`, "Identity").
     pub size_gate: f64,
+    /// Size-scaled measurement noise (issue 14 item 6): a detection's centroid is measured
+    /// with σ_m the larger of [`TrackerParams::measurement_noise`] and this multiple of the
+    /// larger side of its box, so that the filter trusts the centroid of a large region, which
+    /// moves as the region changes shape, less than a small one's. Finite, ≥ 0; 0 turns it
+    /// off. Default 0 (see `docs/choices.md`, "Identity").
+    pub size_noise: f64,
     /// Overlap-aware association (issue 14 item 6): before the assignment, the detections
     /// that lie at least this fraction of their box's area inside one confirmed track's
     /// predicted box (its last box moved to the prediction), and inside no other's, are joined
@@ -139,6 +145,7 @@ impl Default for TrackerParams {
             camera_aware: false,
             report_coasting: false,
             size_gate: 0.5,
+            size_noise: 0.0,
             merge_overlap: 0.0,
             reid_frames: 0,
         }
@@ -176,6 +183,9 @@ impl TrackerParams {
         }
         if !(self.size_gate.is_finite() && self.size_gate >= 0.0) {
             return bad("size_gate", self.size_gate.to_string(), "must be a finite number ≥ 0");
+        }
+        if !(self.size_noise.is_finite() && self.size_noise >= 0.0) {
+            return bad("size_noise", self.size_noise.to_string(), "must be a finite number ≥ 0");
         }
         if !(0.0..=1.0).contains(&self.merge_overlap) {
             return bad(
@@ -374,5 +384,10 @@ mod tests {
             ..TrackerParams::default()
         };
         assert!(p.validate().unwrap_err().to_string().contains("merge_overlap = 1.5"));
+        let p = TrackerParams {
+            size_noise: f64::INFINITY,
+            ..TrackerParams::default()
+        };
+        assert!(p.validate().unwrap_err().to_string().contains("size_noise = inf"));
     }
 }

@@ -196,7 +196,7 @@ impl Tracker {
         let mut kept = Vec::with_capacity(nt + nd);
         for (t, m) in std::mem::take(&mut self.live).into_iter().zip(track_match) {
             match m {
-                Some(j) => kept.push(matched(t, frame, &detections[j])),
+                Some(j) => kept.push(matched(t, frame, &detections[j], self.sigma(&detections[j]))),
                 None => {
                     if let Some(t) = self.missed(t, frame) {
                         kept.push(t);
@@ -224,6 +224,15 @@ impl Tracker {
             }
         }
         Ok(())
+    }
+
+    /// The measurement noise of detection `d` with the size-scaled noise on
+    /// ([`TrackerParams::size_noise`]): the larger of the fixed σ_m and the scaled one.
+    fn sigma(&self, d: &Detection) -> Option<f64> {
+        (self.params.size_noise > 0.0).then(|| {
+            let size = d.bbox.width.max(d.bbox.height);
+            self.params.measurement_noise.max(self.params.size_noise * size)
+        })
     }
 
     /// The distance from `at`, where track `t` is expected, to detection `d` when `d` lies
@@ -387,8 +396,8 @@ impl Tracker {
 }
 
 /// Track `t` matched to detection `d` in `frame`.
-fn matched(mut t: Live, frame: usize, d: &Detection) -> Live {
-    t.filter.update(d.centroid);
+fn matched(mut t: Live, frame: usize, d: &Detection, sigma: Option<f64>) -> Live {
+    t.filter.update(d.centroid, sigma);
     t.hits += 1;
     t.misses = 0;
     t.last_box = d.bbox;

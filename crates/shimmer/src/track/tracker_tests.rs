@@ -404,3 +404,42 @@ fn a_track_lost_for_a_few_frames_keeps_its_identifier() {
     assert_eq!(run(15, 0.0, &reid).len(), 1);
     assert_eq!(run(16, 0.0, &reid).len(), 2);
 }
+
+#[test]
+fn size_scaled_noise_smooths_a_large_objects_jittery_centroid() {
+    // An 80 × 80 px object moving (2, 1) px/frame whose region's centroid jitters by up to
+    // ±8 px per axis (uniform, a tenth of its size) as its shape changes. With σ_m scaled to
+    // 0.1 × 80 = 8 px the filter's velocity stays nearer the truth than with the fixed 2 px:
+    // mean velocity error over frames 10–59, measured 0.99 against 1.78 px/frame (the jitter is
+    // a fixed draw, so these are exact); asserted as at least 1.5 times lower, and both tracks
+    // must hold the object throughout.
+    let mut rng = Lcg(3);
+    let dets: Vec<Detection> = (0..60)
+        .map(|k| {
+            let (x, y) = (
+                60.0 + 2.0 * k as f64 + 8.0 * rng.next(),
+                80.0 + k as f64 + 8.0 * rng.next(),
+            );
+            sized(k, x, y, 80.0, 80.0)
+        })
+        .collect();
+    let error = |size_noise: f64| {
+        let params = TrackerParams {
+            size_noise,
+            ..TrackerParams::default()
+        };
+        let tracks = track_detections(&dets, 60, &params, None).unwrap();
+        assert_eq!(
+            (tracks.len(), tracks[0].states.len()),
+            (1, 60),
+            "size_noise {size_noise}"
+        );
+        let late = &tracks[0].states[10..];
+        late.iter()
+            .map(|s| (s.velocity.0 - 2.0).hypot(s.velocity.1 - 1.0))
+            .sum::<f64>()
+            / late.len() as f64
+    };
+    let (fixed, scaled) = (error(0.0), error(0.1));
+    assert!(scaled * 1.5 < fixed, "fixed {fixed:.3}, scaled {scaled:.3}");
+}

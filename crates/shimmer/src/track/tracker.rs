@@ -185,9 +185,7 @@ impl Tracker {
             det_used[j] = true;
         }
         if self.params.reid_frames > 0 {
-            let track_free: Vec<bool> = track_match.iter().map(Option::is_none).collect();
-            let det_free: Vec<bool> = det_used.iter().map(|u| !u).collect();
-            for (i, j) in self.reidentify(frame, detections, &track_free, &det_free) {
+            for (i, j) in self.reidentify(frame, detections, &track_match, &det_used) {
                 track_match[i] = Some(j);
                 det_used[j] = true;
             }
@@ -254,18 +252,19 @@ impl Tracker {
     /// ([`TrackerParams::reid_frames`]): the detections left over against the confirmed
     /// tracks left over that have missed a frame or more, on the distance from a track's last
     /// matched position carried by its velocity then to this frame, within the track's gate.
-    /// Returns the pairs `(track, detection)`.
+    /// `track_match` and `det_used` are the first assignment's. Returns the pairs
+    /// `(track, detection)`.
     fn reidentify(
         &self,
         frame: usize,
         detections: &[Detection],
-        track_free: &[bool],
-        det_free: &[bool],
+        track_match: &[Option<usize>],
+        det_used: &[bool],
     ) -> Vec<(usize, usize)> {
         let tracks: Vec<usize> = (0..self.live.len())
-            .filter(|&i| track_free[i] && self.live[i].id.is_some())
+            .filter(|&i| track_match[i].is_none() && self.live[i].id.is_some())
             .collect();
-        let dets: Vec<usize> = (0..detections.len()).filter(|&j| det_free[j]).collect();
+        let dets: Vec<usize> = (0..detections.len()).filter(|&j| !det_used[j]).collect();
         if tracks.is_empty() || dets.is_empty() {
             return Vec::new();
         }
@@ -307,11 +306,11 @@ impl Tracker {
         let owner: Vec<Option<usize>> = detections
             .iter()
             .map(|d| {
-                let area = d.bbox.width * d.bbox.height;
+                let area = d.bbox.area();
                 let mut inside = boxes
                     .iter()
                     .enumerate()
-                    .filter(|(_, b)| area > 0.0 && intersection(b, &d.bbox) >= self.params.merge_overlap * area);
+                    .filter(|(_, b)| area > 0.0 && b.intersection(&d.bbox) >= self.params.merge_overlap * area);
                 match (inside.next(), inside.next()) {
                     (Some((k, _)), None) => Some(k),
                     _ => None,
@@ -321,8 +320,8 @@ impl Tracker {
         let mut out: Vec<Detection> = Vec::with_capacity(detections.len());
         let mut slot: Vec<Option<usize>> = vec![None; boxes.len()];
         for (d, o) in detections.iter().zip(&owner) {
-            match o.and_then(|k| slot[k].map(|s| (k, s))) {
-                Some((_, s)) => out[s] = joined(&out[s], d, frame),
+            match o.and_then(|k| slot[k]) {
+                Some(s) => out[s] = joined(&out[s], d, frame),
                 None => {
                     if let Some(k) = *o {
                         slot[k] = Some(out.len());
@@ -403,13 +402,6 @@ fn matched(mut t: Live, frame: usize, d: &Detection, sigma: Option<f64>) -> Live
     t.last_box = d.bbox;
     t.states.push(state(frame, d.bbox, &t.filter, Some(d)));
     t
-}
-
-/// Area of the intersection of two boxes.
-fn intersection(a: &BBox, b: &BBox) -> f64 {
-    let w = a.right().min(b.right()) - a.left.max(b.left);
-    let h = a.bottom().min(b.bottom()) - a.top.max(b.top);
-    w.max(0.0) * h.max(0.0)
 }
 
 /// Detections `a` and `b` of `frame` joined as one: the union box, the area-weighted centroid

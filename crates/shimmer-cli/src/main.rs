@@ -118,6 +118,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    memory::return_large_blocks();
     let cli = Cli::parse();
     let ctx = common::Context::new(&cli.global);
     let result = match cli.command {

@@ -320,4 +320,50 @@ degrade = { seed = 3, tilt-px = 1.5 }
             .to_string();
         assert!(e.contains("m.toml") && e.contains("unknown variant `test`"), "{e}");
     }
+
+    /// The project's own manifests (`eval/*.toml`) parse, and no simulated scene of a held-out
+    /// case is also a tune case of any of them (same preset and seed): a held-out figure must
+    /// come from a scene that no parameter was chosen on.
+    #[test]
+    fn the_projects_manifests_parse_and_keep_the_splits_apart() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../eval");
+        let mut scenes: Vec<(Split, String, i64, String)> = Vec::new();
+        let mut read = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            // Config files (`[detect]`, `[camera]` …) sit beside the manifests.
+            let text = std::fs::read_to_string(&path).unwrap();
+            if !text.contains("[[case]]") {
+                continue;
+            }
+            read += 1;
+            for c in read_manifest(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())) {
+                if let Some(sim) = c.description["simulate"].as_object() {
+                    let preset = sim.get("preset").and_then(|p| p.as_str()).unwrap_or("courtyard1");
+                    let seed = sim.get("seed").and_then(|s| s.as_i64()).unwrap_or(1);
+                    let origin = format!("{}: {}", path.display(), c.name);
+                    scenes.push((c.split, preset.to_string(), seed, origin));
+                }
+            }
+        }
+        assert!(
+            read >= 3,
+            "tune, heldout and still manifests expected in {}",
+            dir.display()
+        );
+        for (split, preset, seed, origin) in &scenes {
+            if *split != Split::Heldout {
+                continue;
+            }
+            for (s2, p2, seed2, o2) in &scenes {
+                assert!(
+                    !(*s2 == Split::Tune && p2 == preset && seed2 == seed),
+                    "held-out {origin} is the tune scene {o2}"
+                );
+            }
+        }
+    }
 }

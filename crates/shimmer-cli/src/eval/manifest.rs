@@ -327,7 +327,8 @@ degrade = { seed = 3, tilt-px = 1.5 }
     #[test]
     fn the_projects_manifests_parse_and_keep_the_splits_apart() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../eval");
-        let mut scenes: Vec<(Split, String, i64, String)> = Vec::new();
+        // (preset, seed) of every simulated case, per split, with where it is.
+        let mut scenes: Vec<(Split, (String, i64), String)> = Vec::new();
         let mut read = 0;
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
@@ -345,7 +346,7 @@ degrade = { seed = 3, tilt-px = 1.5 }
                     let preset = sim.get("preset").and_then(|p| p.as_str()).unwrap_or("courtyard1");
                     let seed = sim.get("seed").and_then(|s| s.as_i64()).unwrap_or(1);
                     let origin = format!("{}: {}", path.display(), c.name);
-                    scenes.push((c.split, preset.to_string(), seed, origin));
+                    scenes.push((c.split, (preset.to_string(), seed), origin));
                 }
             }
         }
@@ -354,15 +355,14 @@ degrade = { seed = 3, tilt-px = 1.5 }
             "tune, heldout and still manifests expected in {}",
             dir.display()
         );
-        for (split, preset, seed, origin) in &scenes {
-            if *split != Split::Heldout {
-                continue;
-            }
-            for (s2, p2, seed2, o2) in &scenes {
-                assert!(
-                    !(*s2 == Split::Tune && p2 == preset && seed2 == seed),
-                    "held-out {origin} is the tune scene {o2}"
-                );
+        let tune: std::collections::BTreeMap<&(String, i64), &String> = scenes
+            .iter()
+            .filter(|(split, ..)| *split == Split::Tune)
+            .map(|(_, scene, origin)| (scene, origin))
+            .collect();
+        for (split, scene, origin) in &scenes {
+            if let (Split::Heldout, Some(tuned)) = (split, tune.get(scene)) {
+                panic!("held-out {origin} is the tune scene {tuned}");
             }
         }
     }

@@ -23,6 +23,9 @@ import numpy.typing as npt
 __version__: str
 MIN_FRAMES: int
 """The least number of frames :meth:`Pipeline.run` accepts (3)."""
+LARGE_BLOCKS_RETURNED: bool
+"""Whether importing the module set glibc's mmap threshold to 8 MiB (so that freed planes go back
+to the system); False off glibc or when ``MALLOC_MMAP_THRESHOLD_`` is in the environment."""
 
 Frame = npt.NDArray[Union[np.uint8, np.uint16, np.float32]]
 """One frame: (H, W) grey or (H, W, 3) RGB."""

@@ -435,19 +435,22 @@ pub fn detect_frames(
             0,
         ),
         Some(r) => {
+            let path = dir.join(crate::resume::CHECKPOINT);
+            let checkpoint = r
+                .take_checkpoint()
+                .ok_or_else(|| anyhow::anyhow!("{}: the checkpoint was used already", path.display()))?;
             let stream = pipeline
-                .resume(&r.checkpoint, collect)
-                .map_err(|e| bad_input(format!("{}: {e}", dir.join(crate::resume::CHECKPOINT).display())))?;
+                .resume(&checkpoint, collect)
+                .map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
+            drop(checkpoint);
             for u in &r.replayed {
                 kept.add(u.clone());
             }
-            record
-                .results
-                .insert("resumed_from_frame".into(), r.checkpoint.resume_frame().into());
+            record.results.insert("resumed_from_frame".into(), r.frame.into());
             (
                 LiveOutputs::resume(dir, outputs.jsonl, input.fps, &r.replayed)?,
                 stream,
-                r.checkpoint.resume_frame(),
+                r.frame,
             )
         }
     };
@@ -767,7 +770,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             crate::resume::Plan::Continue(r) => Some(r),
         },
     };
-    let first = resume.as_ref().map_or(0, |r| r.checkpoint.resume_frame());
+    let first = resume.as_ref().map_or(0, |r| r.frame);
     if first >= seq.len() {
         return Err(bad_input(format!(
             "{}: the checkpoint resumes at frame {first}, but {} has {} frame(s)",

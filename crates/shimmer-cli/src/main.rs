@@ -118,7 +118,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    memory::return_large_blocks();
+    // Before any other thread exists: freed planes go back to the system (bench/README.md, "1080p").
+    shimmer::pipeline::return_large_blocks();
     let cli = Cli::parse();
     let ctx = common::Context::new(&cli.global);
     let result = match cli.command {

@@ -8,36 +8,6 @@ use shimmer::pipeline::{Pipeline, PipelineConfig};
 
 use crate::common::bad_input;
 
-/// The block size from which glibc's malloc serves every allocation by `mmap`
-/// ([`return_large_blocks`]): 8 MiB, a complex `f32` plane of about 1 Mpx. At 1 MiB the
-/// 1080p peak was 3.25 GiB (against 3.29 at 8 MiB), but the many smaller blocks then
-/// mapped and unmapped cost time (512² × 100 frames took 6 % longer); at 8 MiB no cost was
-/// measured (40.4 and 41.4 s against 40.9 and 45.6 s; `bench/README.md`, "1080p").
-pub const MMAP_THRESHOLD: usize = 8 << 20;
-
-/// Makes glibc's malloc serve blocks of [`MMAP_THRESHOLD`] bytes and more by `mmap`, always,
-/// so that a freed plane goes back to the system at once. By default glibc raises its mmap
-/// threshold to the size of each large block that is freed (up to 32 MiB), so that after the
-/// first window the pipeline's planes (a 1080p complex `f32` plane is 16 MiB) come from the
-/// heap, where freed ones are kept for reuse rather than returned, and the peak RSS carries
-/// them: at 1080p with the default windows (W = 16) the peak was 3.75 GiB (4.03 GB) with
-/// glibc's default and 3.29 GiB (3.53 GB) with this, in the same time, with the same tracks
-/// and detections (`bench/README.md`, "1080p"). A `MALLOC_MMAP_THRESHOLD_` in the
-/// environment (glibc's own tunable) is left to decide. Elsewhere (other C libraries, other
-/// systems) this does nothing.
-pub fn return_large_blocks() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none() {
-        // SAFETY: `mallopt` sets one parameter of the allocator and touches no memory of
-        // ours; it is called first thing in `main`, before any other thread exists. Its
-        // result (0 when the value is refused) leaves glibc's default in force, which is
-        // still correct, only larger.
-        unsafe {
-            libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD as libc::c_int);
-        }
-    }
-}
-
 /// The peak the default window is fitted to: 3.5 GiB (3.76 GB), so that a 1080p run stays
 /// under 4 GB with the estimate's margin; `SHIMMER_MEMORY_LIMIT` replaces it when set.
 pub const WINDOW_BUDGET: u64 = 7 << 29;

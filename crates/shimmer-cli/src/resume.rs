@@ -15,6 +15,7 @@
 //! stream and reads the input from the checkpoint's frame on. A finished run removes both
 //! files after its final `run.json`.
 
+use std::cell::Cell;
 use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -55,12 +56,24 @@ pub fn identity(record: &RunRecord, read: &str) -> String {
 
 /// An unfinished run to continue.
 pub struct Resume {
-    /// The stream's state.
-    pub checkpoint: StreamCheckpoint,
+    /// The stream's state, until the stream is made from it ([`Resume::take_checkpoint`]).
+    checkpoint: Cell<Option<StreamCheckpoint>>,
+    /// The frame the checkpoint resumes at.
+    pub frame: usize,
     /// The results made final up to the checkpoint, in order.
     pub replayed: Vec<StreamUpdate>,
     /// The journal's bytes that hold them.
     pub journal_bytes: u64,
+}
+
+impl Resume {
+    /// The checkpoint, once: the stream made from it holds its state, so its bytes (as large
+    /// as the window's carried fields: 0.9 GB at 1080p) are freed then rather than held
+    /// beside the stream for the rest of the run (a resumed 1080p run's peak was 0.6 GiB
+    /// higher than the first run's, `bench/README.md`, "1080p").
+    pub fn take_checkpoint(&self) -> Option<StreamCheckpoint> {
+        self.checkpoint.take()
+    }
 }
 
 /// What `--resume` finds in a folder.
@@ -177,7 +190,8 @@ pub fn plan(dir: &Path, planned: &RunRecord, id: &str) -> anyhow::Result<Plan> {
         )));
     }
     Ok(Plan::Continue(Resume {
-        checkpoint,
+        frame: checkpoint.resume_frame(),
+        checkpoint: Cell::new(Some(checkpoint)),
         replayed,
         journal_bytes: note.journal_bytes,
     }))

@@ -75,6 +75,10 @@ fn get_num_threads() -> usize {
 #[pymodule]
 #[pyo3(name = "shimmer")]
 fn shimmer_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // As the command does: freed planes go back to the system, so that a stream's peak is
+    // its window's (`shimmer::pipeline::return_large_blocks`; opt out with
+    // `MALLOC_MMAP_THRESHOLD_`). Whether it was set is `shimmer.LARGE_BLOCKS_RETURNED`.
+    m.add("LARGE_BLOCKS_RETURNED", shimmer::pipeline::return_large_blocks())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("MIN_FRAMES", shimmer::pipeline::MIN_FRAMES)?;
     m.add_function(wrap_pyfunction!(set_num_threads, m)?)?;

@@ -11,6 +11,7 @@
 //! println!("{} tracks", out.tracks.len());
 //! ```
 
+mod allocator;
 mod checkpoint;
 mod config;
 mod masks;
@@ -20,6 +21,7 @@ mod run;
 pub mod shard;
 mod stream;
 
+pub use allocator::{return_large_blocks, MMAP_THRESHOLD};
 pub use checkpoint::StreamCheckpoint;
 pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
 pub use masks::track_masks;

@@ -1,0 +1,37 @@
+//! The allocator setting that the `shimmer` command and the Python module make at start
+//! ([`return_large_blocks`]), so that the streaming pipeline's freed planes leave the peak.
+
+/// The block size from which glibc's malloc serves every allocation by `mmap`
+/// ([`return_large_blocks`]): 8 MiB, a complex `f32` plane of about 1 Mpx. At 1 MiB the
+/// 1080p peak was 3.25 GiB (against 3.29 at 8 MiB), but the many smaller blocks then
+/// mapped and unmapped cost time (512² × 100 frames took 6 % longer); at 8 MiB no cost was
+/// measured (40.4 and 41.4 s against 40.9 and 45.6 s; `bench/README.md`, "1080p").
+pub const MMAP_THRESHOLD: usize = 8 << 20;
+
+/// Makes glibc's malloc serve blocks of [`MMAP_THRESHOLD`] bytes and more by `mmap`, always,
+/// so that a freed plane goes back to the system at once. By default glibc raises its mmap
+/// threshold to the size of each large block that is freed (up to 32 MiB), so that after the
+/// first window the pipeline's planes (a 1080p complex `f32` plane is 16 MiB) come from the
+/// heap, where freed ones are kept for reuse rather than returned, and the peak RSS carries
+/// them: at 1080p with the default windows (W = 16) the peak was 3.75 GiB (4.03 GB) with
+/// glibc's default and 3.29 GiB (3.53 GB) with this, in the same time, with the same tracks
+/// and detections (`bench/README.md`, "1080p").
+///
+/// It is a setting of the whole process, not of this library's allocations: the `shimmer`
+/// command calls it first in `main`, and the Python module when it is imported (where it
+/// applies to the interpreter's other allocations too; `crates/shimmer-py/README.md`). A
+/// `MALLOC_MMAP_THRESHOLD_` in the environment (glibc's own tunable, read when the process
+/// starts) is left to decide: set it to opt out. Elsewhere (other C libraries, other
+/// systems) this does nothing. Returns whether the threshold was set.
+pub fn return_large_blocks() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none() {
+        // SAFETY: `mallopt` sets one parameter of the allocator under the allocator's own
+        // lock and touches no memory of ours, so it is sound with other threads running.
+        // Its result (0 when the value is refused) leaves glibc's default in force, which
+        // is still correct, only larger.
+        let ok = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD as libc::c_int) };
+        return ok == 1;
+    }
+    false
+}

@@ -220,7 +220,8 @@ class Pipeline:
 class Stream:
     """The pipeline on a stream of frames, in temporal windows of ``stream.window`` fields.
     ``push`` and ``finish`` return ``{"frames": [...], "detections": [...], "tracks": [...]}``:
-    what became final (tracks: the kept tracks' new states, one dict per state)."""
+    what became final (tracks: the kept tracks' new states, one dict per state). Both run without
+    the GIL; a stream may be used from any thread, one call at a time."""
 
     def push(self, frame: np.ndarray) -> dict: ...
     def finish(self) -> dict: ...

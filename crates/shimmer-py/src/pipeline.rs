@@ -206,8 +206,11 @@ impl PipelineResult {
 /// A pipeline on a stream of frames (``Pipeline.stream()``). Each ``push`` and ``finish``
 /// returns a dict of what became final: ``frames`` (0-based frames whose detections are
 /// final), ``detections`` (list of dicts) and ``tracks`` (the kept tracks' states that became
-/// final, one dict per state, as ``Pipeline.run``'s tracks with one state each).
-#[pyclass(name = "Stream", module = "shimmer", unsendable)]
+/// final, one dict per state, as ``Pipeline.run``'s tracks with one state each). A stream may
+/// be used from any thread (a capture thread, a worker), one call at a time: a second call
+/// while one runs raises ``RuntimeError`` (the object is borrowed), since each runs without
+/// the GIL.
+#[pyclass(name = "Stream", module = "shimmer")]
 pub struct PyStream {
     inner: Option<shimmer::pipeline::Stream>,
 }
@@ -229,24 +232,26 @@ fn update_out<'py>(py: Python<'py>, u: shimmer::pipeline::StreamUpdate) -> PyRes
 
 #[pymethods]
 impl PyStream {
-    /// Adds the next frame (``(H, W)`` or ``(H, W, 3)`` uint8, uint16 or float32).
+    /// Adds the next frame (``(H, W)`` or ``(H, W, 3)`` uint8, uint16 or float32). Runs
+    /// without the GIL (a window's work runs in the push that completes it).
     fn push<'py>(&mut self, py: Python<'py>, frame: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let image = crate::convert::frame_arg("frame", frame)?;
         let s = self
             .inner
             .as_mut()
             .ok_or_else(|| value_error("the stream has finished"))?;
-        let u = s.push_frame(image).map_err(value_error)?;
+        let u = heavy(py, || s.push_frame(image)).map_err(value_error)?;
         update_out(py, u)
     }
 
-    /// Ends the stream: flushes every stage and returns what became final.
+    /// Ends the stream: flushes every stage and returns what became final. Runs without the
+    /// GIL.
     fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self
             .inner
             .take()
             .ok_or_else(|| value_error("the stream has finished"))?;
-        let (u, _) = s.finish().map_err(value_error)?;
+        let (u, _) = heavy(py, || s.finish()).map_err(value_error)?;
         update_out(py, u)
     }
 }

@@ -92,7 +92,8 @@ def gil_free_while(call):
     def work():
         try:
             call()
-        except Exception as e:  # noqa: BLE001 - reported below
+        except BaseException as e:  # noqa: BLE001 - reported below (PyO3's PanicException too,
+            # which is no Exception: uncaught, it would leave `done` unset and the loop spinning)
             errors.append(e)
         done.set()
 
@@ -120,6 +121,12 @@ def test_heavy_calls_release_the_gil():
         ("simulate_scene", lambda: shimmer.simulate_scene("tiny", frames=40)),
     ]:
         assert gil_free_while(call) > 1000, f"{name} held the GIL"
+    # A stream's window runs inside `push` or `finish`: 12 frames are pushed (in one window of
+    # 64 nothing but their flows is done yet), and `finish` runs the window's stages.
+    stream = shimmer.Pipeline().stream()
+    for f in frames:
+        stream.push(f)
+    assert gil_free_while(stream.finish) > 1000, "Stream.finish held the GIL"
 
 
 def test_results_do_not_depend_on_the_thread_count():

@@ -212,10 +212,12 @@ class Pipeline:
         """The configuration as ``shimmer detect --print-config`` prints it."""
     def check(self, frames: int, height: int, width: int) -> None:
         """Raises ValueError unless every stage can run on that clip shape."""
-    def run(self, frames: Frames, *, stages: bool = False) -> PipelineResult:
-        """Every stage on frames (at least MIN_FRAMES)."""
-    def stream(self, first_frame: int = 0) -> "Stream":
-        """A stream: push frames one at a time (issue 15)."""
+    def run(self, frames: Frames, *, stages: bool = False, memory_limit: Optional[int] = None) -> PipelineResult:
+        """Every stage on frames (at least MIN_FRAMES); the default windows fitted to the frame size
+        within ``memory_limit`` bytes (3.5 GiB), as ``shimmer detect --no-report`` fits them."""
+    def stream(self, first_frame: int = 0, memory_limit: Optional[int] = None) -> "Stream":
+        """A stream: push frames one at a time (issue 15); the default windows fitted at the first
+        frame within ``memory_limit`` bytes (3.5 GiB)."""
 
 class Stream:
     """The pipeline on a stream of frames, in temporal windows of ``stream.window`` fields.
@@ -225,3 +227,6 @@ class Stream:
 
     def push(self, frame: np.ndarray) -> dict: ...
     def finish(self) -> dict: ...
+    @property
+    def window(self) -> Optional[Tuple[int, int]]:
+        """``(window, overlap)`` in fields, as fitted or configured; None before the first frame."""

@@ -4,20 +4,14 @@
 
 use std::path::Path;
 
-use shimmer::pipeline::{Pipeline, PipelineConfig};
+use shimmer::pipeline::PipelineConfig;
 
 use crate::common::bad_input;
 
-/// The peak the default window is fitted to: 3.5 GiB (3.76 GB), so that a 1080p run stays
-/// under 4 GB with the estimate's margin; `SHIMMER_MEMORY_LIMIT` replaces it when set.
-pub const WINDOW_BUDGET: u64 = 7 << 29;
+pub use shimmer::pipeline::WINDOW_BUDGET;
 
 /// The most bytes of stage data the report keeps ([`report_sample`]).
 pub const REPORT_SAMPLE_BUDGET: u64 = 256 << 20;
-
-/// The shortest window the default may shrink to: 3-D curvelets need 12 fields for their 3
-/// scales, and 16 keeps a quarter-window overlap of 4.
-pub const SHORTEST_FITTED_WINDOW: usize = 16;
 
 /// Bytes the report keeps per sample field of `h × w`: five complex planes (`V`, `M`, `V_c`,
 /// `u`, `v`) and the frame.
@@ -61,12 +55,8 @@ pub fn window_budget() -> anyhow::Result<u64> {
     }
 }
 
-/// The default windows fitted to frames of `dim` (`frames`: the clip's length when known):
-/// when the estimated peak of `cfg`'s windows ([`Pipeline::memory_estimate`], plus the
-/// report's sample when `report`) exceeds `budget`, the longest window `W` (a multiple of
-/// 4, down to [`SHORTEST_FITTED_WINDOW`]) whose estimate fits, with overlap `W / 4` (the
-/// default's proportion, 16 of 64); the shortest when none fits (the memory check then
-/// says so). `None` when `cfg`'s windows fit as they are.
+/// The default windows fitted to frames of `dim` ([`shimmer::pipeline::fit_window`]), with
+/// the report's sample counted when `report`. `None` when `cfg`'s windows fit as they are.
 ///
 /// # Errors
 /// A configuration the pipeline refuses.
@@ -77,24 +67,15 @@ pub fn fit_window(
     report: bool,
     budget: u64,
 ) -> anyhow::Result<Option<PipelineConfig>> {
-    let need = |c: &PipelineConfig| -> anyhow::Result<Option<u64>> {
-        let p = Pipeline::new(c.clone()).map_err(|e| bad_input(format!("configuration: {e}")))?;
+    let sample = |c: &PipelineConfig| -> u64 {
         let window = c.stream.window_for(frames.map(|f| f.saturating_sub(1)));
-        let sample = if report { report_sample(window, dim) as u64 } else { 0 };
-        Ok(p.memory_estimate(frames, dim)
-            .map(|b| b + sample * report_field_bytes(dim)))
-    };
-    if cfg.stream.window == 0 || need(cfg)?.is_none_or(|b| b <= budget) {
-        return Ok(None);
-    }
-    let mut fitted = cfg.clone();
-    for w in (SHORTEST_FITTED_WINDOW..cfg.stream.window).rev().filter(|w| w % 4 == 0) {
-        (fitted.stream.window, fitted.stream.overlap) = (w, w / 4);
-        if need(&fitted)?.is_some_and(|b| b <= budget) {
-            return Ok(Some(fitted));
+        match report {
+            true => report_sample(window, dim) as u64 * report_field_bytes(dim),
+            false => 0,
         }
-    }
-    Ok(Some(fitted))
+    };
+    shimmer::pipeline::fit_window(cfg, frames, dim, budget, &sample)
+        .map_err(|e| bad_input(format!("configuration: {e}")))
 }
 
 #[cfg(test)]

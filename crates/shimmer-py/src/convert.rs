@@ -100,6 +100,14 @@ impl<'a> FrameView<'a> {
         }
     }
 
+    fn shape(&self) -> &[usize] {
+        match self {
+            FrameView::U8(v) => v.shape(),
+            FrameView::U16(v) => v.shape(),
+            FrameView::F32(v) => v.shape(),
+        }
+    }
+
     fn reborrow(&self) -> FrameView<'_> {
         match self {
             FrameView::U8(v) => FrameView::U8(v.view()),
@@ -180,6 +188,15 @@ pub struct FramesView<'a> {
 }
 
 impl FramesView<'_> {
+    /// The number of frames and their `(height, width)`, without a copy.
+    pub fn shape(&self) -> (usize, (usize, usize)) {
+        match (self.stacked, self.views.first()) {
+            (_, None) => (0, (0, 0)),
+            (true, Some(v)) => (v.len(), (v.shape()[1], v.shape()[2])),
+            (false, Some(v)) => (self.views.len(), (v.shape()[0], v.shape()[1])),
+        }
+    }
+
     /// The frames as the library's grey images (one copy, in the library's `f32` grey levels).
     pub fn images(&self) -> Vec<Image> {
         if self.stacked {

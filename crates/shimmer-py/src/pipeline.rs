@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use shimmer::core::NoProgress;
-use shimmer::pipeline::{Pipeline, PipelineConfig, PipelineOutput};
+use shimmer::pipeline::{Pipeline, PipelineConfig, PipelineOutput, WINDOW_BUDGET};
 
 use crate::convert::{frames_arg, from_value, to_json, to_python, volume_out, Layout};
 use crate::errors::{arg_error, io_error, value_error};
@@ -25,10 +25,17 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// A configuration from a dict, or from a TOML file as `shimmer detect --config` reads it.
-fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<PipelineConfig> {
+/// A configuration from a dict, or from a TOML file as `shimmer detect --config` reads it,
+/// and whether it sets `[stream] window` or `overlap` (else the windows are fitted to the
+/// frame size, [`fitted`]).
+fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<(PipelineConfig, bool)> {
     if obj.cast::<PyDict>().is_ok() {
-        return from_value("config", to_json("config", obj)?);
+        let value = to_json("config", obj)?;
+        let set = value
+            .get("stream")
+            .and_then(|s| s.as_object())
+            .is_some_and(|s| s.contains_key("window") || s.contains_key("overlap"));
+        return Ok((from_value("config", value)?, set));
     }
     if obj.cast::<PyString>().is_ok() || obj.hasattr("__fspath__")? {
         let path: PathBuf = obj.extract()?;
@@ -38,13 +45,38 @@ fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<PipelineConfig> {
                 source: e,
             })
         })?;
-        return toml::from_str(&text)
-            .map_err(|e| arg_error(&path.display().to_string(), e.to_string().replace('\n', " ")));
+        let bad = |e: toml::de::Error| arg_error(&path.display().to_string(), e.to_string().replace('\n', " "));
+        let table: toml::Table = toml::from_str(&text).map_err(bad)?;
+        let set = table
+            .get("stream")
+            .and_then(|s| s.as_table())
+            .is_some_and(|s| s.contains_key("window") || s.contains_key("overlap"));
+        return Ok((toml::from_str(&text).map_err(bad)?, set));
     }
     Err(arg_error(
         "config",
         "expected a dict or the path of a TOML file (the keys of `shimmer detect --print-config`)",
     ))
+}
+
+/// `pipeline` with its default windows fitted to frames of `dim` within `memory_limit` bytes
+/// (default [`WINDOW_BUDGET`]) as `shimmer detect --no-report` fits them
+/// ([`shimmer::pipeline::fit_window`]), unless the configuration set the windows.
+fn fitted(
+    pipeline: &Pipeline,
+    windows_set: bool,
+    frames: Option<usize>,
+    dim: (usize, usize),
+    memory_limit: Option<u64>,
+) -> PyResult<Pipeline> {
+    if windows_set {
+        return Ok(pipeline.clone());
+    }
+    let budget = memory_limit.unwrap_or(WINDOW_BUDGET);
+    match shimmer::pipeline::fit_window(pipeline.config(), frames, dim, budget, &|_| 0).map_err(value_error)? {
+        Some(cfg) => Pipeline::new(cfg).map_err(|e| arg_error("configuration", e)),
+        None => Ok(pipeline.clone()),
+    }
 }
 
 /// The whole pipeline, as ``shimmer detect`` runs it: optical flow V, camera model M,
@@ -55,9 +87,16 @@ fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<PipelineConfig> {
 /// keys ``shimmer detect --print-config`` prints (``[flow]``, ``[camera]``, ``[outliers]``,
 /// ``[decompose]``, ``[detect]``, ``[track]``, ``[filter]``); the rest take their defaults.
 /// Every parameter is validated at once (``ValueError`` naming it).
+///
+/// Unless the configuration sets ``[stream] window`` or ``overlap``, ``run`` and ``stream``
+/// fit the default windows to the frame size as ``shimmer detect --no-report`` does: shorter
+/// windows for frames too large for 64 fields within ``memory_limit`` bytes (3.5 GiB by
+/// default; W = 16, overlap 4 at 1080p).
 #[pyclass(name = "Pipeline", module = "shimmer", frozen)]
 pub struct PyPipeline {
     inner: Pipeline,
+    /// Whether the configuration set the windows (then they are not fitted).
+    windows_set: bool,
 }
 
 #[pymethods]
@@ -65,9 +104,9 @@ impl PyPipeline {
     #[new]
     #[pyo3(signature = (config = None))]
     fn new(config: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
-        let cfg = config.map(config_arg).transpose()?.unwrap_or_default();
+        let (cfg, windows_set) = config.map(config_arg).transpose()?.unwrap_or_default();
         let inner = Pipeline::new(cfg).map_err(|e| arg_error("configuration", e))?;
-        Ok(PyPipeline { inner })
+        Ok(PyPipeline { inner, windows_set })
     }
 
     /// The configuration in force, as a dict (every key, defaults included).
@@ -88,14 +127,23 @@ impl PyPipeline {
 
     /// Runs every stage on ``frames`` (at least 3, ``(T, H, W)`` or ``(T, H, W, 3)`` uint8,
     /// uint16 or float32, or a list of frames) and returns a :class:`PipelineResult`; with
-    /// ``stages=True`` it also holds each stage's volume. Runs without the GIL.
-    #[pyo3(signature = (frames, *, stages = false))]
-    fn run(&self, py: Python<'_>, frames: &Bound<'_, PyAny>, stages: bool) -> PyResult<PipelineResult> {
+    /// ``stages=True`` it also holds each stage's volume. The default windows are fitted to
+    /// the frames within ``memory_limit`` bytes (see :class:`Pipeline`). Runs without the GIL.
+    #[pyo3(signature = (frames, *, stages = false, memory_limit = None))]
+    fn run(
+        &self,
+        py: Python<'_>,
+        frames: &Bound<'_, PyAny>,
+        stages: bool,
+        memory_limit: Option<u64>,
+    ) -> PyResult<PipelineResult> {
         let input = frames_arg("frames", frames)?;
         let views = input.views();
+        let (n, dim) = views.shape();
+        let pipeline = fitted(&self.inner, self.windows_set, Some(n), dim, memory_limit)?;
         let out = heavy(py, || {
             let images = views.images();
-            self.inner.run(&images, &NoProgress)
+            pipeline.run(&images, &NoProgress)
         })
         .map_err(value_error)?;
         PipelineResult::of(py, out, stages)
@@ -103,14 +151,24 @@ impl PyPipeline {
 
     /// A stream (issue 15): ``push(frame)`` frames one at a time and get back what became
     /// final, ``finish()`` at the end. ``first_frame`` numbers the results as frames of a
-    /// longer video. Windows of ``stream.window`` fields bound its memory.
-    #[pyo3(signature = (first_frame = 0))]
-    fn stream(&self, first_frame: usize) -> PyResult<PyStream> {
-        let inner = self
-            .inner
+    /// longer video. Windows of ``stream.window`` fields bound its memory; unless the
+    /// configuration set them, they are fitted to the first frame's size within
+    /// ``memory_limit`` bytes (see :class:`Pipeline`; ``Stream.window`` tells which).
+    #[pyo3(signature = (first_frame = 0, memory_limit = None))]
+    fn stream(&self, first_frame: usize, memory_limit: Option<u64>) -> PyResult<PyStream> {
+        // Checked now, so that a configuration the stream refuses fails here, not at the
+        // first frame.
+        self.inner
             .stream(first_frame, shimmer::pipeline::Collect::default())
             .map_err(value_error)?;
-        Ok(PyStream { inner: Some(inner) })
+        Ok(PyStream {
+            state: StreamState::Waiting {
+                pipeline: Box::new(self.inner.clone()),
+                windows_set: self.windows_set,
+                first_frame,
+                memory_limit,
+            },
+        })
     }
 
     fn __repr__(&self) -> String {
@@ -212,7 +270,46 @@ impl PipelineResult {
 /// the GIL.
 #[pyclass(name = "Stream", module = "shimmer")]
 pub struct PyStream {
-    inner: Option<shimmer::pipeline::Stream>,
+    state: StreamState,
+}
+
+/// Where a stream is: its windows are fitted when the first frame shows their size.
+enum StreamState {
+    /// No frame yet.
+    Waiting {
+        pipeline: Box<Pipeline>,
+        windows_set: bool,
+        first_frame: usize,
+        memory_limit: Option<u64>,
+    },
+    /// Running, with its windows (W, overlap).
+    Running(Box<shimmer::pipeline::Stream>, (usize, usize)),
+    /// Finished, with the windows it ran with (`None`: no frame came).
+    Done(Option<(usize, usize)>),
+}
+
+impl StreamState {
+    /// The stream, started for frames of `dim` when it has none yet.
+    fn start(&mut self, dim: (usize, usize)) -> PyResult<&mut shimmer::pipeline::Stream> {
+        if let StreamState::Waiting {
+            pipeline,
+            windows_set,
+            first_frame,
+            memory_limit,
+        } = self
+        {
+            let p = fitted(pipeline, *windows_set, None, dim, *memory_limit)?;
+            let windows = (p.config().stream.window, p.config().stream.overlap);
+            let stream = p
+                .stream(*first_frame, shimmer::pipeline::Collect::default())
+                .map_err(value_error)?;
+            *self = StreamState::Running(Box::new(stream), windows);
+        }
+        match self {
+            StreamState::Running(s, _) => Ok(s),
+            _ => Err(value_error("the stream has finished")),
+        }
+    }
 }
 
 fn update_out<'py>(py: Python<'py>, u: shimmer::pipeline::StreamUpdate) -> PyResult<Bound<'py, PyDict>> {
@@ -236,21 +333,40 @@ impl PyStream {
     /// without the GIL (a window's work runs in the push that completes it).
     fn push<'py>(&mut self, py: Python<'py>, frame: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let image = crate::convert::frame_arg("frame", frame)?;
-        let s = self
-            .inner
-            .as_mut()
-            .ok_or_else(|| value_error("the stream has finished"))?;
+        let s = self.state.start(image.dim())?;
         let u = heavy(py, || s.push_frame(image)).map_err(value_error)?;
         update_out(py, u)
+    }
+
+    /// The windows in force, ``(window, overlap)`` in fields (fitted to the frame size unless
+    /// the configuration set them); ``None`` before the first frame (and after a ``finish``
+    /// with none).
+    #[getter]
+    fn window(&self) -> Option<(usize, usize)> {
+        match &self.state {
+            StreamState::Running(_, w) | StreamState::Done(Some(w)) => Some(*w),
+            _ => None,
+        }
     }
 
     /// Ends the stream: flushes every stage and returns what became final. Runs without the
     /// GIL.
     fn finish<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = self
-            .inner
-            .take()
-            .ok_or_else(|| value_error("the stream has finished"))?;
+        let s = match std::mem::replace(&mut self.state, StreamState::Done(None)) {
+            StreamState::Running(s, w) => {
+                self.state = StreamState::Done(Some(w));
+                *s
+            }
+            StreamState::Waiting {
+                pipeline, first_frame, ..
+            } => pipeline
+                .stream(first_frame, shimmer::pipeline::Collect::default())
+                .map_err(value_error)?,
+            StreamState::Done(w) => {
+                self.state = StreamState::Done(w);
+                return Err(value_error("the stream has finished"));
+            }
+        };
         let (u, _) = heavy(py, || s.finish()).map_err(value_error)?;
         update_out(py, u)
     }

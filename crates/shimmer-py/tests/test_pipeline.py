@@ -6,10 +6,15 @@ detect` makes, on the same grey levels; it is deterministic whatever the thread 
 tracks and detections must be the command's byte for byte (as MOTChallenge text).
 """
 
+import json
+import os
+import subprocess
+
 import numpy as np
 import pytest
 
 import shimmer
+from conftest import shimmer_bin
 
 
 def test_run_gives_the_tracks_and_detections_of_shimmer_detect(cli, tiny_clip, tmp_path):
@@ -92,3 +97,32 @@ def test_a_stream_fed_frame_by_frame_gives_shimmer_detects_tracks(cli, tiny_clip
     assert sorted(shimmer.to_mot(pieces).splitlines()) == sorted((tmp_path / "tracks.txt").read_text().splitlines())
     with pytest.raises(ValueError, match="the stream has finished"):
         stream.push(frames[0])
+
+
+def test_the_default_windows_are_fitted_to_the_frame_size_as_shimmer_detect_fits_them(tiny_clip, tmp_path):
+    # Within 17 MB the tiny clip's 23 fields of 96 × 96 do not fit one window (the estimate,
+    # `Pipeline::memory_estimate`: (73 · 24 + 28 · 14) · 9216 B = 19.8 MB), and the longest
+    # multiple of 4 that does is 16 fields, overlap 4 ((73 · 17 + 392) · 9216 B = 15.0 MB;
+    # 20 fields would need 17.7 MB). The command fits the same (`SHIMMER_MEMORY_LIMIT`).
+    limit = 17_000_000
+    env = dict(os.environ, SHIMMER_MEMORY_LIMIT=str(limit))
+    subprocess.run([str(shimmer_bin()), "--quiet", "detect", str(tiny_clip / "frames"), "--out", str(tmp_path),
+                    "--no-report"], env=env, check=True, capture_output=True)
+    stream_cfg = json.loads((tmp_path / "run.json").read_text())["parameters"]["stream"]
+    assert (stream_cfg["window"], stream_cfg["overlap"]) == (16, 4)
+    frames = shimmer.read_frames(tiny_clip / "frames")
+    r = shimmer.Pipeline().run(frames, memory_limit=limit)
+    assert shimmer.to_mot(r.tracks) == (tmp_path / "tracks.txt").read_text()
+    assert shimmer.to_mot(r.detections) == (tmp_path / "detections.txt").read_text()
+    stream = shimmer.Pipeline().stream(memory_limit=limit)
+    assert stream.window is None  # fitted when the first frame shows the size
+    done = [stream.push(f) for f in frames] + [stream.finish()]
+    assert stream.window == (16, 4)
+    dets = [x for d in done for x in d["detections"]]
+    assert shimmer.to_mot(dets) == (tmp_path / "detections.txt").read_text()
+    # Windows the configuration sets are taken as given; small frames keep the default's 64
+    # within the default budget (3.5 GiB).
+    for config, limit, expected in [({"stream": {"window": 32}}, limit, (32, 16)), (None, None, (64, 16))]:
+        s = shimmer.Pipeline(config).stream(memory_limit=limit)
+        s.push(frames[0])
+        assert s.window == expected, (config, s.window)

@@ -14,6 +14,7 @@
 mod allocator;
 mod checkpoint;
 mod config;
+mod fit;
 mod masks;
 pub mod merge;
 mod output;
@@ -24,6 +25,7 @@ mod stream;
 pub use allocator::{return_large_blocks, MMAP_THRESHOLD};
 pub use checkpoint::StreamCheckpoint;
 pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
+pub use fit::{fit_window, SHORTEST_FITTED_WINDOW, WINDOW_BUDGET};
 pub use masks::track_masks;
 pub use merge::{agreement, merge_shards, merge_tracks, Agreement, MergeParams, Merged, ShardTracks};
 pub use output::{PipelineOutput, StageVolumes};

@@ -109,7 +109,9 @@ impl PyPipeline {
         Ok(PyPipeline { inner, windows_set })
     }
 
-    /// The configuration in force, as a dict (every key, defaults included).
+    /// The configuration, as a dict (every key, defaults included). ``run`` and ``stream``
+    /// fit its default windows to the frame size; a configuration made from this dict (or
+    /// from ``to_toml``) sets ``[stream] window``, so its windows are taken as given.
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         to_python(py, self.inner.config())
@@ -128,7 +130,9 @@ impl PyPipeline {
     /// Runs every stage on ``frames`` (at least 3, ``(T, H, W)`` or ``(T, H, W, 3)`` uint8,
     /// uint16 or float32, or a list of frames) and returns a :class:`PipelineResult`; with
     /// ``stages=True`` it also holds each stage's volume. The default windows are fitted to
-    /// the frames within ``memory_limit`` bytes (see :class:`Pipeline`). Runs without the GIL.
+    /// the frames within ``memory_limit`` bytes (see :class:`Pipeline`; the limit is the
+    /// pipeline's, besides the frames given and their grey copy, and besides the volumes of
+    /// ``stages=True``). Runs without the GIL.
     #[pyo3(signature = (frames, *, stages = false, memory_limit = None))]
     fn run(
         &self,
@@ -141,9 +145,13 @@ impl PyPipeline {
         let views = input.views();
         let (n, dim) = views.shape();
         let pipeline = fitted(&self.inner, self.windows_set, Some(n), dim, memory_limit)?;
+        let collect = match stages {
+            true => shimmer::pipeline::Collect::all_stages(),
+            false => shimmer::pipeline::Collect::default(),
+        };
         let out = heavy(py, || {
             let images = views.images();
-            pipeline.run(&images, &NoProgress)
+            pipeline.run_collecting(&images, collect, &NoProgress)
         })
         .map_err(value_error)?;
         PipelineResult::of(py, out, stages)
@@ -154,7 +162,7 @@ impl PyPipeline {
     /// longer video. Windows of ``stream.window`` fields bound its memory; unless the
     /// configuration set them, they are fitted to the first frame's size within
     /// ``memory_limit`` bytes (see :class:`Pipeline`; ``Stream.window`` tells which).
-    #[pyo3(signature = (first_frame = 0, memory_limit = None))]
+    #[pyo3(signature = (first_frame = 0, *, memory_limit = None))]
     fn stream(&self, first_frame: usize, memory_limit: Option<u64>) -> PyResult<PyStream> {
         // Checked now, so that a configuration the stream refuses fails here, not at the
         // first frame.
@@ -266,8 +274,8 @@ impl PipelineResult {
 /// final), ``detections`` (list of dicts) and ``tracks`` (the kept tracks' states that became
 /// final, one dict per state, as ``Pipeline.run``'s tracks with one state each). A stream may
 /// be used from any thread (a capture thread, a worker), one call at a time: a second call
-/// while one runs raises ``RuntimeError`` (the object is borrowed), since each runs without
-/// the GIL.
+/// (``window`` too) while ``push`` or ``finish`` runs raises ``RuntimeError`` (the object is
+/// borrowed), since each runs without the GIL.
 #[pyclass(name = "Stream", module = "shimmer")]
 pub struct PyStream {
     state: StreamState,
@@ -289,25 +297,24 @@ enum StreamState {
 }
 
 impl StreamState {
-    /// The stream, started for frames of `dim` when it has none yet.
-    fn start(&mut self, dim: (usize, usize)) -> PyResult<&mut shimmer::pipeline::Stream> {
-        if let StreamState::Waiting {
-            pipeline,
-            windows_set,
-            first_frame,
-            memory_limit,
-        } = self
-        {
-            let p = fitted(pipeline, *windows_set, None, dim, *memory_limit)?;
-            let windows = (p.config().stream.window, p.config().stream.overlap);
-            let stream = p
-                .stream(*first_frame, shimmer::pipeline::Collect::default())
-                .map_err(value_error)?;
-            *self = StreamState::Running(Box::new(stream), windows);
-        }
+    /// A stream for frames of `dim`, with its windows, when it has none yet (`None`: it runs).
+    fn fresh(&self, dim: (usize, usize)) -> PyResult<Option<(shimmer::pipeline::Stream, (usize, usize))>> {
         match self {
-            StreamState::Running(s, _) => Ok(s),
-            _ => Err(value_error("the stream has finished")),
+            StreamState::Waiting {
+                pipeline,
+                windows_set,
+                first_frame,
+                memory_limit,
+            } => {
+                let p = fitted(pipeline, *windows_set, None, dim, *memory_limit)?;
+                let windows = (p.config().stream.window, p.config().stream.overlap);
+                let stream = p
+                    .stream(*first_frame, shimmer::pipeline::Collect::default())
+                    .map_err(value_error)?;
+                Ok(Some((stream, windows)))
+            }
+            StreamState::Running(..) => Ok(None),
+            StreamState::Done(_) => Err(value_error("the stream has finished")),
         }
     }
 }
@@ -333,7 +340,16 @@ impl PyStream {
     /// without the GIL (a window's work runs in the push that completes it).
     fn push<'py>(&mut self, py: Python<'py>, frame: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
         let image = crate::convert::frame_arg("frame", frame)?;
-        let s = self.state.start(image.dim())?;
+        // The first frame fits the windows; the stream runs only once that frame is taken,
+        // so that a frame refused (too small, say) leaves it waiting for a first frame.
+        if let Some((mut stream, windows)) = self.state.fresh(image.dim())? {
+            let u = heavy(py, || stream.push_frame(image)).map_err(value_error)?;
+            self.state = StreamState::Running(Box::new(stream), windows);
+            return update_out(py, u);
+        }
+        let StreamState::Running(s, _) = &mut self.state else {
+            return Err(value_error("the stream has finished"));
+        };
         let u = heavy(py, || s.push_frame(image)).map_err(value_error)?;
         update_out(py, u)
     }

@@ -18,8 +18,8 @@ import textwrap
 import pytest
 
 pytestmark = pytest.mark.skipif(
-    sys.platform != "linux" or platform.libc_ver()[0] != "glibc",
-    reason="the mmap threshold is a setting of glibc's malloc",
+    sys.platform != "linux" or platform.libc_ver()[0] != "glibc" or sys.maxsize <= 2**32,
+    reason="the mmap threshold is a setting of glibc's malloc (the sizes below are those of 64-bit glibc)",
 )
 
 SCRIPT = textwrap.dedent("""
@@ -55,8 +55,8 @@ SCRIPT = textwrap.dedent("""
 
 
 def kept_after_free(mode, env=None):
-    full = dict(os.environ)
-    full.pop("MALLOC_MMAP_THRESHOLD_", None)
+    # Without what would change the allocator or its settings in the child.
+    full = {k: v for k, v in os.environ.items() if k not in ("MALLOC_MMAP_THRESHOLD_", "GLIBC_TUNABLES", "LD_PRELOAD")}
     full.update(env or {})
     out = subprocess.run([sys.executable, "-c", SCRIPT, mode], capture_output=True, text=True,
                          env=full, check=True).stdout.split()
@@ -80,5 +80,11 @@ def test_the_environment_variable_opts_out():
     # glibc's own tunable decides: at 32 MiB (the most glibc accepts on 64-bit systems) the 12 MiB
     # block comes from the heap and stays, and the module reports that it set nothing.
     flag, kept = kept_after_free("import", {"MALLOC_MMAP_THRESHOLD_": str(32 << 20)})
+    assert flag == "False"
+    assert kept > 8, f"{kept:.1f} MiB stayed resident (expected about 12)"
+
+
+def test_glibc_tunables_opt_out_too():
+    flag, kept = kept_after_free("import", {"GLIBC_TUNABLES": f"glibc.malloc.mmap_threshold={32 << 20}"})
     assert flag == "False"
     assert kept > 8, f"{kept:.1f} MiB stayed resident (expected about 12)"

@@ -121,10 +121,17 @@ def test_heavy_calls_release_the_gil():
         ("simulate_scene", lambda: shimmer.simulate_scene("tiny", frames=40)),
     ]:
         assert gil_free_while(call) > 1000, f"{name} held the GIL"
-    # A stream's window runs inside `push` or `finish`: 12 frames are pushed (in one window of
-    # 64 nothing but their flows is done yet), and `finish` runs the window's stages.
-    stream = shimmer.Pipeline().stream()
-    for f in frames:
+    # A stream's window runs inside the `push` that completes it, or in `finish`: in windows of
+    # 16 fields the 17th frame completes the first (its decomposition and detection, well over
+    # the 10 ms the helper waits), and `finish` runs the rest of the 40 frames.
+    frames, _ = shimmer.simulate_scene("tiny", frames=40)
+    stream = shimmer.Pipeline({"stream": {"window": 16, "overlap": 4}}).stream()
+    for f in frames[:16]:
+        stream.push(f)
+    done = {}
+    assert gil_free_while(lambda: done.update(stream.push(frames[16]))) > 1000, "Stream.push held the GIL"
+    assert done["frames"], "the push completed a window, so some fields became final"
+    for f in frames[17:]:
         stream.push(f)
     assert gil_free_while(stream.finish) > 1000, "Stream.finish held the GIL"
 

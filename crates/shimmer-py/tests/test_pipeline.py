@@ -120,6 +120,15 @@ def test_the_default_windows_are_fitted_to_the_frame_size_as_shimmer_detect_fits
     assert stream.window == (16, 4)
     dets = [x for d in done for x in d["detections"]]
     assert shimmer.to_mot(dets) == (tmp_path / "detections.txt").read_text()
+    # A first frame that is refused leaves the stream waiting for its first frame: the windows
+    # are fitted to the frames it takes.
+    stream = shimmer.Pipeline().stream(memory_limit=limit)
+    with pytest.raises(ValueError, match="flow needs at least 16×16"):
+        stream.push(np.zeros((4, 4), np.float32))
+    assert stream.window is None
+    again = [stream.push(f) for f in frames] + [stream.finish()]
+    assert stream.window == (16, 4)
+    assert [x for d in again for x in d["detections"]] == dets
     # Windows the configuration sets are taken as given; small frames keep the default's 64
     # within the default budget (3.5 GiB).
     for config, limit, expected in [({"stream": {"window": 32}}, limit, (32, 16)), (None, None, (64, 16))]:

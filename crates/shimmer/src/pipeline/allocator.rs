@@ -19,19 +19,27 @@ pub const MMAP_THRESHOLD: usize = 8 << 20;
 ///
 /// It is a setting of the whole process, not of this library's allocations: the `shimmer`
 /// command calls it first in `main`, and the Python module when it is imported (where it
-/// applies to the interpreter's other allocations too; `crates/shimmer-py/README.md`). A
-/// `MALLOC_MMAP_THRESHOLD_` in the environment (glibc's own tunable, read when the process
-/// starts) is left to decide: set it to opt out. Elsewhere (other C libraries, other
-/// systems) this does nothing. Returns whether the threshold was set.
+/// applies to the interpreter's other allocations too; `crates/shimmer-py/README.md`). glibc's
+/// own settings decide when given: a `MALLOC_MMAP_THRESHOLD_` in the environment, or a
+/// `GLIBC_TUNABLES` that sets `glibc.malloc.mmap_threshold` (both read when the process
+/// starts); set one to opt out. Elsewhere (other C libraries, other systems) this does
+/// nothing. Returns whether the threshold was set.
 pub fn return_large_blocks() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none() {
-        // SAFETY: `mallopt` sets one parameter of the allocator under the allocator's own
-        // lock and touches no memory of ours, so it is sound with other threads running.
-        // Its result (0 when the value is refused) leaves glibc's default in force, which
-        // is still correct, only larger.
-        let ok = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD as libc::c_int) };
-        return ok == 1;
+    {
+        let tuned = std::env::var_os("GLIBC_TUNABLES").is_some_and(|t| t.to_string_lossy().contains("mmap_threshold"));
+        if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none() && !tuned {
+            // SAFETY: `mallopt` sets one parameter of the allocator and touches no memory of
+            // ours. glibc documents it as MT-Unsafe: it takes the main arena's lock, but a
+            // `free` in another thread may at the same time raise the threshold by glibc's
+            // dynamic rule, storing a word-sized value without that lock. The command calls
+            // this before any other thread exists; in Python, a thread allocating during the
+            // import could leave glibc's own value in force, which is correct, only larger
+            // (no memory is touched either way). A refused value (result 0) leaves the
+            // default too.
+            let ok = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD as libc::c_int) };
+            return ok == 1;
+        }
     }
     false
 }

@@ -18,9 +18,12 @@ pub const SHORTEST_FITTED_WINDOW: usize = 16;
 /// of the configuration: what the caller holds besides, such as the command's report sample)
 /// exceeds `budget`, the longest window `W` (a multiple of 4, down to
 /// [`SHORTEST_FITTED_WINDOW`]) whose estimate fits, with overlap `W / 4` (the default's
-/// proportion, 16 of 64); the shortest when none fits (a memory check then says so). `None`
-/// when `cfg`'s windows fit as they are, or are one window (`[stream] window = 0`, asked for
-/// on purpose).
+/// proportion, 16 of 64); the shortest when none fits (the estimate then exceeds `budget`:
+/// the command's memory check refuses a run the machine cannot hold). `None` when `cfg`'s
+/// windows fit as they are, are one window (`[stream] window = 0`, asked for on purpose), or
+/// are no longer than the shortest. Only memory is weighed: a decomposition set to more
+/// scales than the fitted window holds is refused by [`Pipeline::check`], which names the
+/// window (set the windows, and they are not fitted).
 ///
 /// # Errors
 /// A configuration the pipeline refuses.
@@ -35,7 +38,7 @@ pub fn fit_window(
         let p = Pipeline::new(c.clone())?;
         Ok(p.memory_estimate(frames, dim).map(|b| b + extra(c)))
     };
-    if cfg.stream.window == 0 || need(cfg)?.is_none_or(|b| b <= budget) {
+    if cfg.stream.window <= SHORTEST_FITTED_WINDOW || need(cfg)?.is_none_or(|b| b <= budget) {
         return Ok(None);
     }
     let mut fitted = cfg.clone();
@@ -45,6 +48,7 @@ pub fn fit_window(
             return Ok(Some(fitted));
         }
     }
+    (fitted.stream.window, fitted.stream.overlap) = (SHORTEST_FITTED_WINDOW, SHORTEST_FITTED_WINDOW / 4);
     Ok(Some(fitted))
 }
 

@@ -170,9 +170,21 @@ impl Pipeline {
     /// [`Stream`](super::Stream) fed every frame, its results gathered with every stage's
     /// volumes.
     pub fn run(&self, frames: &[Image], progress: &dyn Progress) -> Result<PipelineOutput, Error> {
+        self.run_collecting(frames, Collect::all_stages(), progress)
+    }
+
+    /// [`Pipeline::run`] gathering the stage data `collect` asks for: with
+    /// `Collect::default()` the output's volumes are empty and the run holds no more than
+    /// its windows (and the results).
+    pub fn run_collecting(
+        &self,
+        frames: &[Image],
+        collect: Collect,
+        progress: &dyn Progress,
+    ) -> Result<PipelineOutput, Error> {
         let dim = frames.first().map_or((0, 0), Image::dim);
         self.check(frames.len(), dim)?;
-        let mut stream = self.stream(0, Collect::all_stages())?;
+        let mut stream = self.stream(0, collect)?;
         let mut gathered = Gathered::default();
         progress.start(frames.len() as u64, "frames");
         for f in frames {

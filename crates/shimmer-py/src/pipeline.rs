@@ -29,12 +29,15 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// and whether it sets `[stream] window` or `overlap` (else the windows are fitted to the
 /// frame size, [`fitted`]).
 fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<(PipelineConfig, bool)> {
-    if obj.cast::<PyDict>().is_ok() {
-        let value = to_json("config", obj)?;
-        let set = value
+    let sets_windows = |value: &serde_json::Value| {
+        value
             .get("stream")
             .and_then(|s| s.as_object())
-            .is_some_and(|s| s.contains_key("window") || s.contains_key("overlap"));
+            .is_some_and(|s| s.contains_key("window") || s.contains_key("overlap"))
+    };
+    if obj.cast::<PyDict>().is_ok() {
+        let value = to_json("config", obj)?;
+        let set = sets_windows(&value);
         return Ok((from_value("config", value)?, set));
     }
     if obj.cast::<PyString>().is_ok() || obj.hasattr("__fspath__")? {
@@ -47,10 +50,7 @@ fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<(PipelineConfig, bool)> {
         })?;
         let bad = |e: toml::de::Error| arg_error(&path.display().to_string(), e.to_string().replace('\n', " "));
         let table: toml::Table = toml::from_str(&text).map_err(bad)?;
-        let set = table
-            .get("stream")
-            .and_then(|s| s.as_table())
-            .is_some_and(|s| s.contains_key("window") || s.contains_key("overlap"));
+        let set = sets_windows(&serde_json::to_value(table).map_err(value_error)?);
         return Ok((toml::from_str(&text).map_err(bad)?, set));
     }
     Err(arg_error(

@@ -226,8 +226,20 @@ impl Detector {
             touched[w as usize] |= s != 0 && w != 0;
         }
         let mut rest: Vec<u32> = wide.iter().map(|&w| if touched[w as usize] { 0 } else { w }).collect();
-        cored(&mut sharp, single.0, self.params.core, self.params.min_area);
-        cored(&mut rest, integrated.0, self.params.core, self.params.min_area);
+        cored(
+            &mut sharp,
+            single.0,
+            self.params.core,
+            self.params.core_level,
+            self.params.min_area,
+        );
+        cored(
+            &mut rest,
+            integrated.0,
+            self.params.core,
+            self.params.core_level,
+            self.params.min_area,
+        );
         Ok((renumbered(&sharp), renumbered(&rest)))
     }
 

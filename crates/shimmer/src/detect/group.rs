@@ -213,21 +213,36 @@ pub(super) fn group_by_flow(
 }
 
 /// Keeps of each region of `labels` (raster order, gaps allowed) its pixels whose magnitude
-/// is at least `fraction` of the region's peak (its core: a low-passed region is wider than
-/// its object, and dust or spray beside an object moves more slowly than the object); the
-/// others are set to 0. A region whose core has fewer than `min_area` pixels stays whole (the
-/// detector keeps regions of at least `min_area` pixels, and a core does not decide whether
-/// there is an object). `fraction = 0` keeps every pixel.
-pub(super) fn cored(labels: &mut [u32], magnitude: ArrayView2<'_, f32>, fraction: f64, min_area: usize) {
+/// is at least `fraction` of the region's level, the `level` quantile of its magnitudes (1:
+/// its peak): its core (a low-passed region is wider than its object, and dust or spray
+/// beside an object moves more slowly than the object); the others are set to 0. A region
+/// whose core has fewer than `min_area` pixels stays whole (the detector keeps regions of at
+/// least `min_area` pixels, and a core does not decide whether there is an object).
+/// `fraction = 0` keeps every pixel.
+pub(super) fn cored(labels: &mut [u32], magnitude: ArrayView2<'_, f32>, fraction: f64, level: f64, min_area: usize) {
     if fraction <= 0.0 {
         return;
     }
     let n = labels.iter().copied().max().unwrap_or(0) as usize + 1;
-    let mut peak = vec![0.0f32; n];
+    let mut values: Vec<Vec<f32>> = vec![Vec::new(); n];
     for (&l, &m) in labels.iter().zip(magnitude.iter()) {
-        peak[l as usize] = peak[l as usize].max(m);
+        if l != 0 {
+            values[l as usize].push(m);
+        }
     }
-    let inside = |l: u32, m: f32| f64::from(m) >= fraction * f64::from(peak[l as usize]);
+    let reference: Vec<f64> = values
+        .iter_mut()
+        .map(|v| {
+            if v.is_empty() {
+                return 0.0;
+            }
+            // The nearest rank at or below the quantile: `level = 1` is the peak.
+            let i = ((v.len() - 1) as f64 * level).floor() as usize;
+            let (_, q, _) = v.select_nth_unstable_by(i, f32::total_cmp);
+            f64::from(*q)
+        })
+        .collect();
+    let inside = |l: u32, m: f32| f64::from(m) >= fraction * reference[l as usize];
     let mut core = vec![0usize; n];
     for (&l, &m) in labels.iter().zip(magnitude.iter()) {
         core[l as usize] += usize::from(l != 0 && inside(l, m));
@@ -312,14 +327,38 @@ mod tests {
         // of at least 1.0 and 0.2, whatever the other's peak; fraction 0 keeps all.
         let mag = Array2::from_shape_vec((1, 6), vec![2.0f32, 0.9, 1.0, 0.4, 0.19, 0.2]).unwrap();
         let mut labels = vec![1u32, 1, 1, 2, 2, 2];
-        cored(&mut labels, mag.view(), 0.0, 1);
+        cored(&mut labels, mag.view(), 0.0, 1.0, 1);
         assert_eq!(labels, [1, 1, 1, 2, 2, 2]);
-        cored(&mut labels, mag.view(), 0.5, 2);
+        cored(&mut labels, mag.view(), 0.5, 1.0, 2);
         assert_eq!(labels, [1, 0, 1, 2, 0, 2]);
         // A core of 2 pixels, under a minimum area of 3: the region stays whole.
         let mut labels = vec![1u32, 1, 1, 2, 2, 2];
-        cored(&mut labels, mag.view(), 0.5, 3);
+        cored(&mut labels, mag.view(), 0.5, 1.0, 3);
         assert_eq!(labels, [1, 1, 1, 2, 2, 2]);
+    }
+
+    #[test]
+    fn a_core_level_below_the_peak_keeps_a_body_that_a_fast_part_outruns() {
+        // One region: a skirt (0.2), a body (1.0, seven pixels) and one fast part (4.0), as a
+        // non-rigid object's legs. Half the peak (2.0) keeps the fast part alone (with a
+        // minimum area of 1); half the 0.75 quantile (the body, 1.0) keeps body and fast part
+        // and drops the skirt. The values are exact in f32, so the comparisons are exact.
+        let values = [0.2f32, 0.2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 4.0];
+        let mag = Array2::from_shape_vec((1, values.len()), values.to_vec()).unwrap();
+        let mut peak = vec![1u32; values.len()];
+        cored(&mut peak, mag.view(), 0.5, 1.0, 1);
+        assert_eq!(peak, [0, 0, 0, 0, 0, 0, 0, 0, 0, 1]);
+        let mut quantile = vec![1u32; values.len()];
+        cored(&mut quantile, mag.view(), 0.5, 0.75, 1);
+        assert_eq!(quantile, [0, 0, 1, 1, 1, 1, 1, 1, 1, 1]);
+        // A rigid object's region (a plateau at its peak) gets the same core either way.
+        let rigid = [0.2f32, 0.2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+        let mag = Array2::from_shape_vec((1, rigid.len()), rigid.to_vec()).unwrap();
+        let (mut a, mut b) = (vec![1u32; rigid.len()], vec![1u32; rigid.len()]);
+        cored(&mut a, mag.view(), 0.5, 1.0, 1);
+        cored(&mut b, mag.view(), 0.5, 0.75, 1);
+        assert_eq!(a, b);
+        assert_eq!(a, [0, 0, 1, 1, 1, 1, 1, 1, 1, 1]);
     }
 
     #[test]

@@ -129,13 +129,22 @@ pub struct DetectParams {
     /// integrated region. Default 2 (off; 1 with the other flow rules, `eval/flow-rules.toml`).
     pub group_difference: f64,
     /// With [`DetectParams::refine`] (ours, issue 14): each refined region keeps only its
-    /// core, the pixels whose magnitude is at least `core` times the region's peak (the
-    /// field's own magnitude for its own regions, the integrated one for the integrated
-    /// regions kept), and its box, centroid, area and region flows are the core's. A
+    /// core, the pixels whose magnitude is at least `core` times the region's level
+    /// ([`DetectParams::core_level`]; the field's own magnitude for its own regions, the
+    /// integrated one for the integrated regions kept), and its box, centroid, area and region flows are the core's. A
     /// low-passed region is wider than its object, and dust or spray thrown up beside an
     /// object moves more slowly than the object. In `[0, 1)`; 0 keeps the whole region.
-    /// Default 0 (off; 0.5 with the other flow rules, `eval/flow-rules.toml`).
+    /// Default 0.6 of [`DetectParams::core_level`]'s quantile 0.75 (ours, chosen on the tune
+    /// split: mean MOTA 0.253 → 0.327, F1 0.738 → 0.754; `docs/choices.md`, "Tight boxes";
+    /// `eval/no-core.toml` turns it off, `eval/flow-rules.toml` sets 0.5 of the peak).
     pub core: f64,
+    /// With [`DetectParams::core`] (ours, issue 14): the level that `core` is a fraction of, as
+    /// a quantile of the region's magnitudes: 1 is its peak, 0.5 its median. A rigid object's
+    /// low-passed region has a plateau near its peak, so any high quantile finds it; a
+    /// non-rigid one (legs faster than the body) has a peak well above its body, which a
+    /// fraction of the peak cuts away. In `(0, 1]`. Default 0.75 (0.5 of the peak, 1, cut
+    /// the large DAVIS animals to their legs on the tune split: camel MOTA 0.483 → −0.640).
+    pub core_level: f64,
 }
 
 impl Default for DetectParams {
@@ -152,7 +161,8 @@ impl Default for DetectParams {
             refine: true,
             split_coherence: 0.0,
             group_difference: 2.0,
-            core: 0.0,
+            core: 0.6,
+            core_level: 0.75,
         }
     }
 }
@@ -191,6 +201,13 @@ impl DetectParams {
         }
         if !(0.0..1.0).contains(&self.core) {
             return bad("core", self.core.to_string(), "must be a number in [0, 1)".into());
+        }
+        if !(self.core_level > 0.0 && self.core_level <= 1.0) {
+            return bad(
+                "core_level",
+                self.core_level.to_string(),
+                "must be a number in (0, 1]".into(),
+            );
         }
         if self.min_area == 0 {
             return bad("min_area", "0".into(), "must be at least 1".into());
@@ -307,6 +324,13 @@ mod tests {
                     ..Default::default()
                 },
                 "core = 1",
+            ),
+            (
+                DetectParams {
+                    core_level: 0.0,
+                    ..Default::default()
+                },
+                "core_level = 0",
             ),
         ] {
             let e = p.validate().unwrap_err().to_string();

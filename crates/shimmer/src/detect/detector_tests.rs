@@ -418,6 +418,11 @@ fn moving_squares(t: usize, seed: u64, squares: &[(usize, i64, i64)]) -> FlowVol
     vol
 }
 
+/// The detections of field `i`.
+fn in_field(v: &VolumeDetections, i: usize) -> Vec<Detection> {
+    v.detections.iter().filter(|d| d.frame == i).cloned().collect()
+}
+
 #[test]
 fn refinement_keeps_a_fast_objects_own_box_where_integration_smears_it() {
     // Integrating 9 fields smears the square over its path: about 8 + 3·8 = 32 px wide in
@@ -448,10 +453,7 @@ fn refinement_keeps_a_fast_objects_own_box_where_integration_smears_it() {
     let smeared = run(false);
     let refined = run(true);
     for i in 4..t - 4 {
-        let field = |v: &VolumeDetections| -> Vec<Detection> {
-            v.detections.iter().filter(|d| d.frame == i).cloned().collect()
-        };
-        let (s, r) = (field(&smeared), field(&refined));
+        let (s, r) = (in_field(&smeared, i), in_field(&refined, i));
         assert_eq!(s.len(), 1, "field {i}: {s:#?}");
         assert_eq!(r.len(), 1, "field {i}: {r:#?}");
         assert!(
@@ -559,24 +561,26 @@ fn crossing_objects_stay_two_detections_by_their_flow() {
             .detect_flows_with(&vol, Some(motion))
             .unwrap()
     };
-    let field = |v: &VolumeDetections, i: usize| -> Vec<Detection> {
-        v.detections.iter().filter(|d| d.frame == i).cloned().collect()
-    };
     // The flow rules as eval/flow-rules.toml turns them on (off by default).
     let by_flow = run(0.6, 1.0);
     let unsplit = run(0.0, 1.0);
     let together = run(0.0, 2.0);
     for i in 8..=16 {
-        assert_eq!(field(&together, i).len(), 1, "field {i}: {:#?}", field(&together, i));
+        assert_eq!(
+            in_field(&together, i).len(),
+            1,
+            "field {i}: {:#?}",
+            in_field(&together, i)
+        );
         if [8, 12, 16].contains(&i) {
             assert_eq!(
-                field(&unsplit, i).len(),
+                in_field(&unsplit, i).len(),
                 if i == 12 { 1 } else { 2 },
                 "field {i}: {:#?}",
-                field(&unsplit, i)
+                in_field(&unsplit, i)
             );
         }
-        let d = field(&by_flow, i);
+        let d = in_field(&by_flow, i);
         assert_eq!(d.len(), 2, "field {i}: {d:#?}");
         for (centre, vx) in [((20 + 2 * i + 4) as f64, 2.0), ((68 - 2 * i + 4) as f64, -2.0)] {
             let row = if vx > 0.0 { 28.0 } else { 36.0 };
@@ -589,5 +593,84 @@ fn crossing_objects_stay_two_detections_by_their_flow() {
             );
             assert!(found.flow.unwrap().image.1.abs() <= 0.25, "field {i}: {found:?}");
         }
+    }
+}
+
+/// A 12 × 12 square moving 2 px per field along the columns (top row 26, first column 8 at
+/// field 0) whose flow `(2, 0)` is low-passed by a Gaussian of σ = 2 px, as the cartoon of a
+/// rigid object is, over noise in [−0.05, 0.05) px per component.
+fn blurred_square(t: usize) -> FlowVolume {
+    let sigma = 2.0f32;
+    let taps: Vec<f32> = (-6i32..=6)
+        .map(|d| (-((d * d) as f32) / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let norm: f32 = taps.iter().sum();
+    let inside = |r: i64, c: i64, i: usize| (26..38).contains(&r) && (8 + 2 * i as i64..20 + 2 * i as i64).contains(&c);
+    let mut rng = Lcg(7);
+    let mut vol = FlowVolume::zeros(t, H, W);
+    let planes = vol.as_complex_mut();
+    for i in 0..t {
+        for r in 0..H as i64 {
+            for c in 0..W as i64 {
+                // The separable Gaussian of the square's indicator, by direct sums.
+                let mut v = 0.0f32;
+                for (a, ta) in taps.iter().enumerate() {
+                    for (b, tb) in taps.iter().enumerate() {
+                        if inside(r + a as i64 - 6, c + b as i64 - 6, i) {
+                            v += ta * tb;
+                        }
+                    }
+                }
+                let z = Complex::new(
+                    2.0 * v / (norm * norm) + 0.1 * rng.next() - 0.05,
+                    0.1 * rng.next() - 0.05,
+                );
+                planes[[i, r as usize, c as usize]] = z;
+            }
+        }
+    }
+    vol
+}
+
+#[test]
+fn the_core_cuts_a_low_passed_objects_region_to_the_object() {
+    // Grown down to 𝔐 + 3σ of the noise (a few hundredths of a px), the square's region takes
+    // in its blurred skirt, which stays above that for about 2σ = 4 px outside each edge: the
+    // box is 20 px wide (at least 15 asserted: 1.28σ a side, where the skirt is 0.1 of the
+    // plateau, already gives 17). The default core keeps the
+    // pixels above 0.6 of the region's 0.75 quantile, which is the plateau (2 px) within a
+    // few per cent: the 0.57 contour of a blurred edge lies 0.18σ ≈ 0.4 px inside it, so the
+    // box is 12 px within 1.5 (the 0.4 px, and half a pixel of rounding on each side).
+    let t = 12;
+    let vol = blurred_square(t);
+    let run = |core: f64| {
+        let params = DetectParams {
+            integrate: 9,
+            core,
+            ..DetectParams::default()
+        };
+        Detector::new(params).unwrap().detect_flows(&vol).unwrap()
+    };
+    let whole = run(0.0);
+    let cored = run(DetectParams::default().core);
+    for i in 4..t - 4 {
+        let (w, c) = (in_field(&whole, i), in_field(&cored, i));
+        assert_eq!(w.len(), 1, "field {i}: {w:#?}");
+        assert_eq!(c.len(), 1, "field {i}: {c:#?}");
+        assert!(
+            w[0].bbox.width >= 15.0 && w[0].bbox.height >= 15.0,
+            "field {i}: {:?}",
+            w[0].bbox
+        );
+        for side in [c[0].bbox.width, c[0].bbox.height] {
+            assert!((side - 12.0).abs() <= 1.5, "field {i}: {:?}", c[0].bbox);
+        }
+        // Centred on the square within half a pixel (the cut is symmetric).
+        let (cx, cy) = (8.0 + 2.0 * i as f64 + 6.0, 26.0 + 6.0);
+        assert!(
+            (c[0].centroid.0 - cx).abs() <= 0.5 && (c[0].centroid.1 - cy).abs() <= 0.5,
+            "field {i}: {:?}",
+            c[0].centroid
+        );
     }
 }

@@ -149,7 +149,8 @@ pub fn markdown(manifest: &Path, results: &[CaseResult], summary: &Summary) -> S
     let mut out = format!(
         "# shimmer eval: {}\n\nF1, PPV, FNR: the paper's scores pooled over the frames (centre in box); \
          F1 per frame: the paper's convention (each frame's F1, averaged); MOTA, IDF1 at IoU ≥ 0.5; \
-         MOTP: py-motmetrics' mean 1 − IoU of the matched boxes (lower is tighter); HOTA, DetA, AssA, LocA as trackeval; mIoU, mDice of the reported tracks' regions where the \
+         MOTP: py-motmetrics' mean 1 − IoU of the matched boxes (lower is tighter); HOTA, DetA, \
+         AssA, LocA as trackeval; mIoU, mDice of the reported tracks' regions where the \
          case has masks; cam EPE near / far: the camera model's mean end-point error (px) against the \
          simulator's camera-induced flow inside the near layer / on the background, objects left \
          out (simulated cases). Still cases: reported track boxes per frame (nothing moves).\n",

@@ -131,9 +131,10 @@ pub struct DetectParams {
     /// With [`DetectParams::refine`] (ours, issue 14): each refined region keeps only its
     /// core, the pixels whose magnitude is at least `core` times the region's level
     /// ([`DetectParams::core_level`]; the field's own magnitude for its own regions, the
-    /// integrated one for the integrated regions kept), and its box, centroid, area and region flows are the core's. A
-    /// low-passed region is wider than its object, and dust or spray thrown up beside an
-    /// object moves more slowly than the object. In `[0, 1)`; 0 keeps the whole region.
+    /// integrated one for the integrated regions kept), and its box, centroid, area and
+    /// region flows are the core's. A low-passed region is wider than its object, and dust or
+    /// spray thrown up beside an object moves more slowly than the object. In `[0, 1)`; 0
+    /// keeps the whole region.
     /// Default 0.6 of [`DetectParams::core_level`]'s quantile 0.75 (ours, chosen on the tune
     /// split: mean MOTA 0.253 → 0.327, F1 0.738 → 0.754; `docs/choices.md`, "Tight boxes";
     /// `eval/no-core.toml` turns it off, `eval/flow-rules.toml` sets 0.5 of the peak).
@@ -142,8 +143,9 @@ pub struct DetectParams {
     /// a quantile of the region's magnitudes: 1 is its peak, 0.5 its median. A rigid object's
     /// low-passed region has a plateau near its peak, so any high quantile finds it; a
     /// non-rigid one (legs faster than the body) has a peak well above its body, which a
-    /// fraction of the peak cuts away. In `(0, 1]`. Default 0.75 (0.5 of the peak, 1, cut
-    /// the large DAVIS animals to their legs on the tune split: camel MOTA 0.483 → −0.640).
+    /// fraction of the peak cuts away. In `(0, 1]`. Default 0.75 (on the tune split, 0.5 of
+    /// the peak, `core_level = 1`, cut the large DAVIS animals to their legs: camel MOTA
+    /// 0.483 → −0.640).
     pub core_level: f64,
 }
 

@@ -101,7 +101,7 @@ def repair_outliers(flow: FlowArray, kappa: float = 5.0) -> Tuple[FlowArray, dic
 
 def decompose(
     volume: FlowArray,
-    transform: Literal["curvelet3d", "curvelet2d", "wavelet3d", "wavelet2d1d"] = "curvelet3d",
+    transform: Literal["curvelet3d", "curvelet2d", "wavelet3d", "wavelet2d1d", "causal"] = "curvelet3d",
     lam: float = 1.0,
     mu: float = 1.0,
     iterations: int = 5,

@@ -254,6 +254,9 @@ pub enum TransformArg {
     Wavelet3d,
     /// 2-D wavelet transform per frame ⊗ 1-D along time (keeps spatial scales on short clips).
     Wavelet2d1d,
+    /// Causal: each field with the 7 before it (2-D wavelets ⊗ Haar in time), no windows:
+    /// the real-time preset's
+    Causal,
     /// No decomposition.
     None,
 }
@@ -266,6 +269,7 @@ impl From<TransformArg> for shimmer::pipeline::TransformChoice {
             TransformArg::Curvelet2d => T::Curvelet2d,
             TransformArg::Wavelet3d => T::Wavelet3d,
             TransformArg::Wavelet2d1d => T::Wavelet2d1d,
+            TransformArg::Causal => T::Causal,
             TransformArg::None => T::None,
         }
     }

@@ -8,7 +8,8 @@ use clap::ValueEnum;
 use serde::Serialize;
 use shimmer::core::{is_known_flow, Complex, FlowVolume};
 use shimmer::decompose::{
-    decompose_volume, plan, DecomposeParams, Transform, TransformKind, Wavelet, Wavelet2d1dParams, Wavelet3dParams,
+    decompose_causal, decompose_volume, plan, CausalDecomposer, CausalParams, DecomposeParams, Transform,
+    TransformKind, Wavelet, Wavelet2d1dParams, Wavelet3dParams,
 };
 use shimmer::io::flo::{read_flo, read_flo_dimensions, write_flo};
 use shimmer::io::run_record::{InputFingerprint, RunRecord};
@@ -75,7 +76,8 @@ pub struct Args {
     /// when the shortest axis is too short.
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub levels: usize,
-    /// Temporal levels of wavelet2d1d, at most (0: none).
+    /// Temporal levels of wavelet2d1d, at most (0: none); with causal, the history is
+    /// 2^N fields (the field and the 2^N − 1 before it).
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub time_levels: usize,
     /// λ: weight of the cartoon (threshold 2λ on data normalised to a unit range).
@@ -110,6 +112,9 @@ pub struct Args {
 struct Parameters {
     camera: CameraParams,
     transform: Option<TransformKind>,
+    /// The causal decomposition's parameters, when it is the one run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    causal: Option<CausalParams>,
     decompose: DecomposeParams,
     outliers: OutlierParams,
     replace_outliers: bool,
@@ -149,8 +154,14 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             spatial_levels: args.levels,
             temporal_levels: args.time_levels,
         },
+        causal: CausalParams {
+            wavelet: args.wavelet.into(),
+            spatial_levels: args.levels,
+            history: 1usize.checked_shl(args.time_levels as u32).unwrap_or(0),
+        },
         ..DecomposeConfig::default()
     };
+    let causal = config.is_causal().then_some(config.causal);
     let kind = config.kind_for((t, h, w));
     let transform: Option<Box<dyn Transform>> = kind.as_ref().map(|k| plan(k, (t, h, w))).transpose()?;
     let dparams = DecomposeParams {
@@ -160,6 +171,9 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         tolerance: args.tolerance,
     };
     dparams.validate()?;
+    if let Some(c) = causal {
+        CausalDecomposer::new(c, &dparams, (h, w))?;
+    }
     let oparams = OutlierParams { kappa: args.kappa };
     if !(oparams.kappa.is_finite() && oparams.kappa > 0.0) {
         return Err(bad_input(format!(
@@ -181,6 +195,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     let mut record = RunRecord::start(serde_json::to_value(Parameters {
         camera,
         transform: kind.clone(),
+        causal,
         decompose: dparams,
         outliers: oparams,
         replace_outliers: !args.keep_outliers,
@@ -190,7 +205,11 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         "{t} flow fields of {w}×{h} from {}; camera {}, {}",
         source.display(),
         camera.model.name(),
-        transform.as_ref().map_or("no decomposition".to_string(), |p| p.name())
+        match (&transform, causal) {
+            (Some(p), _) => p.name(),
+            (None, Some(c)) => causal_name(&c),
+            (None, None) => "no decomposition".to_string(),
+        }
     ));
 
     let progress = ctx.progress();
@@ -259,6 +278,15 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             d.iterations,
             transform.name()
         ));
+    } else if let Some(c) = causal {
+        let d = record.time("decompose", || decompose_causal(&volume, c, &dparams))?;
+        record.results.insert("transform".into(), causal_name(&c).into());
+        record.results.insert("iterations".into(), d.iterations.into());
+        record.time("write decomposition", || -> anyhow::Result<()> {
+            write_volume(&out.join("cartoon"), &d.cartoon, color, &progress)?;
+            write_volume(&out.join("texture"), &d.texture, color, &progress)
+        })?;
+        ctx.say(format!("decomposed field by field with {}", causal_name(&c)));
     }
     if color.is_some() {
         write_rgb_png(&out.join("colorwheel.png"), &legend(LEGEND_SIZE))?;
@@ -266,6 +294,16 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     record.write(&out.join("run.json"))?;
     ctx.say(format!("wrote {}", out.display()));
     Ok(())
+}
+
+/// The causal decomposition's name for reports, e.g. `"causal db6, 3 levels, 8 fields"`.
+fn causal_name(c: &CausalParams) -> String {
+    format!(
+        "causal {}, {} levels, {} fields",
+        c.wavelet.name(),
+        c.spatial_levels,
+        c.history
+    )
 }
 
 /// The `.flo` files to read, in natural order, and the folder they are in.

@@ -4,12 +4,13 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context as _;
+use serde::Deserialize as _;
 use serde::Serialize;
 use shimmer::core::{FlowVolume, Image, Track};
 use shimmer::io::mot::{detection_rows, read_mot, track_rows, write_mot, MotFile, MotRow};
 use shimmer::io::run_record::{InputFingerprint, RunRecord, StageTime};
 use shimmer::io::{flo::write_flo, write_bytes_atomic, Sequence};
-use shimmer::pipeline::{Collect, FieldStages, Pipeline, PipelineConfig, PipelineOutput, StreamUpdate};
+use shimmer::pipeline::{Collect, FieldStages, Pipeline, PipelineConfig, PipelineOutput, Preset, StreamUpdate};
 
 use crate::common::{bad_input, CameraArg, Context, InputArgs, OutArgs, TransformArg};
 use crate::finals::{Kept, Latency};
@@ -97,15 +98,57 @@ pub fn pipeline_from(path: Option<&Path>) -> anyhow::Result<(PipelineConfig, Pip
 }
 
 /// Reads a TOML configuration file; unknown keys and bad values are bad input naming the file.
+/// A top-level `preset = "realtime"` key starts it from that preset.
 pub fn read_config(path: &Path) -> anyhow::Result<PipelineConfig> {
+    read_config_over(path, None)
+}
+
+/// [`read_config`] starting from `preset` (`--preset`, which overrides the file's own
+/// `preset` key); without either, the defaults. The file's keys override the preset's.
+pub fn read_config_over(path: &Path, preset: Option<Preset>) -> anyhow::Result<PipelineConfig> {
     let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
-    toml::from_str(&text).map_err(|e| bad_input(format!("{}: {}", path.display(), e.to_string().replace('\n', " "))))
+    let bad =
+        |e: &dyn std::fmt::Display| bad_input(format!("{}: {}", path.display(), e.to_string().replace('\n', " ")));
+    let mut table: toml::Table = toml::from_str(&text).map_err(|e| bad(&e))?;
+    let own = match table.remove("preset") {
+        None => None,
+        Some(v) => {
+            Some(Preset::deserialize(v).map_err(|e| bad(&format!("preset: {e} (the presets: default, realtime)")))?)
+        }
+    };
+    match preset.or(own) {
+        // No preset: parsed from the text, so that errors give their line.
+        None => toml::from_str(&text).map_err(|e| bad(&e)),
+        Some(p) => {
+            let mut base = toml::Table::try_from(p.config()).expect("a configuration serialises");
+            merge_tables(&mut base, table);
+            PipelineConfig::deserialize(toml::Value::Table(base)).map_err(|e| bad(&e))
+        }
+    }
+}
+
+/// Puts every key of `over` into `base`, section by section.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
 }
 
 /// The flags that choose the pipeline's parameters: `detect`'s, which `watch` shares so
 /// that both run the same pipeline on the same flags.
 #[derive(clap::Args, Debug, Clone)]
 pub struct PipelineArgs {
+    /// Start from this preset: `realtime` is DIS, the causal decomposition and detection 2
+    /// fields behind the newest (over 30 frames per second at 512² on 2 cores, less
+    /// accurate than the default; docs/choices.md, "The real-time preset").
+    /// The config file and the other flags override it; it overrides the file's `preset`.
+    #[arg(long, value_enum)]
+    pub preset: Option<PresetArg>,
     /// Optical-flow method (overrides the config file).
     #[arg(long, value_enum)]
     pub flow: Option<crate::flow::Method>,
@@ -130,9 +173,10 @@ pub struct PipelineArgs {
 impl PipelineArgs {
     /// The configuration from `--config` and the flags that override it.
     pub fn config(&self) -> anyhow::Result<PipelineConfig> {
+        let preset = self.preset.map(Preset::from);
         let mut cfg = match &self.config {
-            Some(p) => read_config(p)?,
-            None => PipelineConfig::default(),
+            Some(p) => read_config_over(p, preset)?,
+            None => preset.unwrap_or_default().config(),
         };
         if let Some(f) = self.flow {
             cfg.flow.method = f.into();
@@ -150,6 +194,24 @@ impl PipelineArgs {
             cfg.stream.overlap = o;
         }
         Ok(cfg)
+    }
+}
+
+/// `--preset`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PresetArg {
+    /// The paper's pipeline (TV-L1, 3-D curvelets in windows): the defaults.
+    Default,
+    /// DIS flow, the causal decomposition, detection a few fields behind: real time.
+    Realtime,
+}
+
+impl From<PresetArg> for Preset {
+    fn from(p: PresetArg) -> Self {
+        match p {
+            PresetArg::Default => Preset::Default,
+            PresetArg::Realtime => Preset::Realtime,
+        }
     }
 }
 
@@ -823,7 +885,12 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             observer: None,
         },
     )?;
-    finish_run(&summary, eval.as_ref(), &dir);
+    finish_run(
+        &summary,
+        eval.as_ref(),
+        &dir,
+        args.jsonl.as_deref() == Some(Path::new("-")),
+    );
     Ok(())
 }
 
@@ -890,24 +957,38 @@ fn run_stdin(
             observer: None,
         },
     )?;
-    finish_run(&summary, eval.as_ref(), &dir);
+    finish_run(
+        &summary,
+        eval.as_ref(),
+        &dir,
+        args.jsonl.as_deref() == Some(Path::new("-")),
+    );
     Ok(())
 }
 
-/// What `detect` prints at the end (and its exit code after Ctrl+C).
-fn finish_run(summary: &Summary, eval: Option<&shimmer::metrics::Evaluation>, dir: &Path) {
-    println!(
+/// What `detect` prints at the end (and its exit code after Ctrl+C): on standard output, or
+/// on standard error when standard output carries the JSON lines (`--jsonl -`), so that it
+/// holds JSON only.
+fn finish_run(summary: &Summary, eval: Option<&shimmer::metrics::Evaluation>, dir: &Path, jsonl_on_stdout: bool) {
+    let line = |s: String| {
+        if jsonl_on_stdout {
+            eprintln!("{s}");
+        } else {
+            println!("{s}");
+        }
+    };
+    line(format!(
         "{} track(s), {} detection(s) in {} frame(s)",
         summary.tracks, summary.detections, summary.frames
-    );
+    ));
     if let Some(e) = eval {
         let r = &e.paper.rates;
-        println!(
+        line(format!(
             "F1 {:.3}  PPV {:.3}  FDR {:.3}  FNR {:.3}  ACC {:.3}  MOTA {:.3}  IDF1 {:.3}",
             r.f1, r.ppv, r.fdr, r.fnr, r.acc, e.mot.mota, e.mot.idf1
-        );
+        ));
     }
-    println!("results in {}", dir.display());
+    line(format!("results in {}", dir.display()));
     if summary.interrupted {
         eprintln!(
             "stopped by Ctrl+C after {} frame(s): the files in {} are complete for those frames",

@@ -116,6 +116,98 @@ fn print_config_round_trips_and_unknown_keys_are_named() {
 }
 
 #[test]
+fn the_realtime_preset_is_a_flag_and_a_config_key_that_other_keys_override() {
+    use shimmer::pipeline::{PipelineConfig, TransformChoice};
+    let printed = |args: &[&str]| -> PipelineConfig {
+        let out = shimmer(&[&["detect", "--print-config"], args].concat());
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        toml::from_str(&String::from_utf8(out.stdout).unwrap()).unwrap()
+    };
+    assert_eq!(printed(&["--preset", "realtime"]), PipelineConfig::realtime());
+    assert_eq!(printed(&["--preset", "default"]), PipelineConfig::default());
+    let dir = tempfile::tempdir().unwrap();
+    // The file's keys override the preset's, the rest of each section stays the preset's.
+    let cfg = dir.path().join("rt.toml");
+    std::fs::write(
+        &cfg,
+        "preset = \"realtime\"\n[detect]\nk = 4.0\n[decompose.causal]\nhistory = 4\n",
+    )
+    .unwrap();
+    let got = printed(&["--config", cfg.to_str().unwrap()]);
+    let mut want = PipelineConfig::realtime();
+    want.detect.k = 4.0;
+    want.decompose.causal.history = 4;
+    assert_eq!(got, want);
+    // `--preset` overrides the file's preset, flags override both.
+    let got = printed(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "--preset",
+        "default",
+        "--transform",
+        "causal",
+    ]);
+    let mut want = PipelineConfig::default();
+    want.detect.k = 4.0;
+    want.decompose.causal.history = 4;
+    want.decompose.transform = TransformChoice::Causal;
+    assert_eq!(got, want);
+    // A bad preset name or a bad key under a preset is bad input naming the file; a value
+    // out of range is named as a configuration error (as every other).
+    let sim = dir.path().join("sim");
+    simulate_tiny(&sim);
+    let frames = sim.join("frames");
+    for (name, text, what) in [
+        ("p1.toml", "preset = \"fastest\"\n", ["p1.toml", "fastest"]),
+        (
+            "p2.toml",
+            "preset = \"realtime\"\n[decompose.causal]\nhistory = 6\n",
+            ["configuration", "history = 6"],
+        ),
+        (
+            "p3.toml",
+            "preset = \"realtime\"\n[detect]\nkk = 1\n",
+            ["p3.toml", "kk"],
+        ),
+    ] {
+        let bad = dir.path().join(name);
+        std::fs::write(&bad, text).unwrap();
+        let out = shimmer(&[
+            "detect",
+            frames.to_str().unwrap(),
+            "--out",
+            dir.path().join("r").to_str().unwrap(),
+            "--config",
+            bad.to_str().unwrap(),
+        ]);
+        assert_bad_input(&out, &what);
+    }
+    // The preset runs end to end and writes what the default writes.
+    let run = dir.path().join("run");
+    let out = shimmer(&[
+        "detect",
+        frames.to_str().unwrap(),
+        "--preset",
+        "realtime",
+        "--truth",
+        sim.join("gt.txt").to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in [
+        "tracks.txt",
+        "detections.txt",
+        "run.json",
+        "metrics.json",
+        "report.html",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
 fn partial_configs_and_short_clips_work() {
     // A config file that sets a few keys of a section keeps the defaults of the rest, and a
     // clip of 8 frames (7 fields, too short for 3-scale 3-D curvelets) runs with the default

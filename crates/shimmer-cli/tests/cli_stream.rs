@@ -126,6 +126,49 @@ fn a_windowed_run_feeds_jsonl_and_its_files_agree() {
 }
 
 #[test]
+fn the_realtime_preset_feeds_json_only_on_stdout_a_few_fields_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    simulate(&sim, 40);
+    let run = dir.path().join("run");
+    let out = shimmer()
+        .arg("detect")
+        .arg(sim.join("frames"))
+        .args(["--preset", "realtime", "--no-report", "-q", "--jsonl", "-", "--out"])
+        .arg(&run)
+        .arg("--truth")
+        .arg(sim.join("gt.txt"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Standard output carries the feed alone: every line is JSON (the summary goes to
+    // standard error), one per field in order.
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let frames: Vec<u64> = lines
+        .iter()
+        .filter(|l| l.get("late").is_none())
+        .map(|l| l["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(frames, (1..=39).collect::<Vec<_>>());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("results in"));
+    // No windows: a field is final once its flow batch (one pair per thread) is solved and
+    // the detector's integration (5 fields: 2 ahead) has arrived; the windowed default
+    // would wait up to 64 fields. So the largest latency is at least the integration's 2
+    // frames and at most 2 + the flow batch (64 threads at most here) + 1.
+    let record = run_json(&run).unwrap();
+    assert_eq!(record["parameters"]["decompose"]["transform"], "causal");
+    let lat = &record["results"]["latency"];
+    let max = lat["frames"]["max"].as_u64().expect("latency measured");
+    assert!((2..=2 + 64 + 1).contains(&max), "{lat}");
+    // The tiny scene's object is found by the preset too (F1 well above 0.5).
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();
+    let f1 = metrics["paper"]["rates"]["f1"].as_f64().unwrap();
+    assert!(f1 > 0.5, "F1 {f1}");
+}
+
+#[test]
 fn growing_files_parse_at_every_look_and_ctrl_c_leaves_complete_files() {
     let dir = tempfile::tempdir().unwrap();
     let sim = dir.path().join("sim");

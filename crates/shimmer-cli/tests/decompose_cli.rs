@@ -102,6 +102,64 @@ fn writes_every_stage_and_reports_the_spike_frame() {
 }
 
 #[test]
+fn the_causal_decomposition_runs_field_by_field_as_the_library_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("flows");
+    write_fields(&input, 12, 32, 40, None);
+    let out = tmp.path().join("dec");
+    let o = shimmer(&[
+        "decompose",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--transform",
+        "causal",
+        "--wavelet",
+        "db2",
+        "--levels",
+        "2",
+        "--time-levels",
+        "2",
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(rec["parameters"]["causal"]["history"], 4);
+    assert_eq!(rec["results"]["transform"], "causal db2, 2 levels, 4 fields");
+    // The files are the library's causal decomposition of the compensated fields (12 fields,
+    // too few for the outlier test to flag any), bit for bit: the same code on the same input.
+    let read = |sub: &str| -> Vec<shimmer::core::Flow> {
+        (1..=12)
+            .map(|k| read_flo(&out.join(format!("{sub}/{k:06}.flo"))).unwrap())
+            .collect()
+    };
+    let vc = shimmer::core::FlowVolume::from_fields(&read("compensated"));
+    let params = shimmer::decompose::CausalParams {
+        wavelet: shimmer::decompose::Wavelet::Db2,
+        spatial_levels: 2,
+        history: 4,
+    };
+    let d = shimmer::decompose::decompose_causal(&vc, params, &shimmer::decompose::DecomposeParams::default()).unwrap();
+    assert_eq!(shimmer::core::FlowVolume::from_fields(&read("cartoon")), d.cartoon);
+    assert_eq!(shimmer::core::FlowVolume::from_fields(&read("texture")), d.texture);
+    // A history that is not a power of two (--time-levels gives 2^N, so only an out-of-range
+    // N can make one) is refused before any work.
+    let o = shimmer(&[
+        "decompose",
+        input.to_str().unwrap(),
+        "--out",
+        tmp.path().join("bad").to_str().unwrap(),
+        "--transform",
+        "causal",
+        "--time-levels",
+        "7",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("history"), "{}", stderr(&o));
+    assert!(!tmp.path().join("bad").join("cartoon").exists());
+}
+
+#[test]
 fn reads_the_flow_folder_of_a_run_and_writes_beside_it() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");

@@ -11,7 +11,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PySlice, PyString, PyTuple};
 use serde_json::Value;
 use shimmer::core::{FlowVolume, NoProgress};
-use shimmer::decompose::{decompose_volume, DecomposeParams};
+use shimmer::decompose::{decompose_causal, decompose_volume, DecomposeParams};
 use shimmer::detect::{DetectParams, Detector, MotionViews};
 use shimmer::flow::{sequence_flow, DisParams, DisPreset, FlowMethod, FlowParams, FlowSolver};
 use shimmer::io::mot::{format_mot, MotFile};
@@ -267,8 +267,10 @@ fn repair_outliers<'py>(py: Python<'py>, flow: &Bound<'py, PyAny>, kappa: f64) -
 /// volume : ndarray
 ///     ``complex64 (T, H, W)`` or ``float32 (T, H, W, 2)``. Not modified (copied once: the
 ///     library turns that copy into the cartoon).
-/// transform : {"curvelet3d", "curvelet2d", "wavelet3d", "wavelet2d1d"}
-///     𝒞. ``curvelet3d`` (the paper's best) takes as many scales as the shape allows.
+/// transform : {"curvelet3d", "curvelet2d", "wavelet3d", "wavelet2d1d", "causal"}
+///     𝒞. ``curvelet3d`` (the paper's best) takes as many scales as the shape allows;
+///     ``causal`` decomposes field by field, each with the ``history − 1`` before it (the
+///     real-time preset's; ``tolerance`` is not used).
 /// lam, mu : float
 ///     λ (cartoon weight) and μ (texture weight), > 0; the paper's 1 and 1.
 /// iterations : int
@@ -278,8 +280,8 @@ fn repair_outliers<'py>(py: Python<'py>, flow: &Bound<'py, PyAny>, kappa: f64) -
 /// **params
 ///     The transform's keys in ``[decompose.<transform>]``: ``wavelet`` ("haar", "db2",
 ///     "db4", "db6", "sym4"), ``levels`` (wavelet3d), ``spatial_levels``,
-///     ``temporal_levels`` (wavelet2d1d), ``nbscales``, ``nbdstz_coarse``, ``finest``
-///     (curvelets).
+///     ``temporal_levels`` (wavelet2d1d), ``spatial_levels``, ``history`` (causal),
+///     ``nbscales``, ``nbdstz_coarse``, ``finest`` (curvelets).
 ///
 /// Returns
 /// -------
@@ -313,16 +315,29 @@ fn decompose<'py>(
     match choice {
         TransformChoice::None => {
             return Err(PyValueError::new_err(
-                "decompose: transform \"none\" has nothing to decompose; choose curvelet3d, curvelet2d, wavelet3d or wavelet2d1d",
+                "decompose: transform \"none\" has nothing to decompose; choose curvelet3d, curvelet2d, wavelet3d, wavelet2d1d or causal",
             ))
         }
         TransformChoice::Wavelet3d => cfg.wavelet3d = with_kwargs(&what, &cfg.wavelet3d, params, &[])?,
         TransformChoice::Wavelet2d1d => cfg.wavelet2d1d = with_kwargs(&what, &cfg.wavelet2d1d, params, &[])?,
         TransformChoice::Curvelet2d => cfg.curvelet2d = with_kwargs(&what, &cfg.curvelet2d, params, &[])?,
         TransformChoice::Curvelet3d => cfg.curvelet3d = with_kwargs(&what, &cfg.curvelet3d, params, &[])?,
+        TransformChoice::Causal => cfg.causal = with_kwargs(&what, &cfg.causal, params, &[])?,
     }
     cfg.params.validate().map_err(value_error)?;
     let input = volume_arg("volume", volume)?;
+    if cfg.is_causal() {
+        // Field by field, each with the history before it, as a stream runs it.
+        let view = input.view();
+        let d = heavy(py, || {
+            decompose_causal(&FlowVolume::from_complex(view.into_owned()), cfg.causal, &cfg.params)
+        })
+        .map_err(value_error)?;
+        return Ok((
+            volume_out(py, d.cartoon, input.layout)?,
+            volume_out(py, d.texture, input.layout)?,
+        ));
+    }
     // The pipeline's choice of frame for this shape, as `shimmer decompose` and `shimmer detect`.
     let kind = cfg.kind_for(input.dim).expect("a transform was chosen");
     let view = input.view();

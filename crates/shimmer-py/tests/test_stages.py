@@ -23,7 +23,7 @@ def flow_run(cli, tiny_clip, tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("transform", ["wavelet3d", "curvelet3d"])
+@pytest.mark.parametrize("transform", ["wavelet3d", "curvelet3d", "causal"])
 def test_camera_outliers_and_decomposition_equal_shimmer_decompose(cli, flow_run, tmp_path, transform):
     cli("decompose", flow_run, "--out", tmp_path, "--transform", transform, "--kappa", "4")
     flow = read_flo_folder(flow_run / "flow")  # float32 (T, H, W, 2)

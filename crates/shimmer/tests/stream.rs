@@ -414,3 +414,60 @@ fn a_streams_held_state_does_not_grow_with_its_length() {
         assert!(peak <= 2 * 8 + 8 + 8 + 8 + integration, "{join:?}: {peak} planes held");
     }
 }
+
+/// The causal path (`decompose.transform = "causal"`, the real-time preset's): no windows, so
+/// a field's results come out as soon as the detector's integration allows; fields pushed one
+/// at a time or in batches give the same results bit for bit; and what the stream holds is the
+/// history of the decomposition (8 planes of spatial coefficients), a push's fields and the
+/// detector's, whatever the stream's length.
+#[test]
+fn the_causal_stream_gives_each_field_at_once_whatever_the_batches() {
+    let flow = FlowVolume::from_complex(ndarray::Array3::from_shape_fn((90, 32, 40), |(i, r, c)| {
+        let ripple = ((i * 131 + r * 31 + c * 17) % 23) as f32 / 46.0;
+        let (cx, cy) = (4.0 + (i % 32) as f32, 16.0);
+        let inside = (c as f32 - cx).hypot(r as f32 - cy) < 4.0;
+        shimmer::core::Complex::new(ripple + if inside { 3.0 } else { 0.0 }, 0.2 * ripple)
+    }));
+    let mut cfg = PipelineConfig::realtime();
+    cfg.decompose.causal.spatial_levels = 2;
+    let p = Pipeline::new(cfg).unwrap();
+    let delay = p.config().detect.integrate / 2;
+    let run = |batch: usize| {
+        let mut s = p.stream(0, Collect::default()).unwrap();
+        let mut fields = Vec::new();
+        let mut states = Vec::new();
+        let mut peak = 0;
+        for k in (0..flow.len()).step_by(batch) {
+            let end = (k + batch).min(flow.len());
+            let part = FlowVolume::from_complex(flow.as_complex().slice(ndarray::s![k..end, .., ..]).to_owned());
+            let u = s.push_fields(part).unwrap();
+            // Every field pushed is final once `delay` more have come: no window to wait for.
+            fields.extend(u.fields.iter().map(|f| (f.frame, f.detections.clone())));
+            assert_eq!(
+                fields.len(),
+                end.saturating_sub(delay),
+                "batch {batch}, fields to {end}"
+            );
+            states.extend(u.states);
+            peak = peak.max(s.planes_held());
+        }
+        let (last, _) = s.finish().unwrap();
+        fields.extend(last.fields.iter().map(|f| (f.frame, f.detections.clone())));
+        states.extend(last.states);
+        (fields, states, peak)
+    };
+    let (one, one_states, peak) = run(1);
+    assert_eq!(one.len(), flow.len());
+    assert!(one.iter().any(|(_, d)| !d.is_empty()), "the blob is detected");
+    for batch in [3, 8] {
+        let (f, s, _) = run(batch);
+        assert_eq!(f, one, "detections, batch {batch}");
+        assert_eq!(s, one_states, "track states, batch {batch}");
+    }
+    // Held, one field at a time: the history (8), `V` and `M` of the field in flight (2), the
+    // camera fields waiting for tracking (at most the delay + 1) and the detector's (3 planes
+    // for each of its `integrate` fields and `window − 1` past magnitudes of each kind).
+    let d = &p.config().detect;
+    let bound = 8 + 2 + (delay + 1) + 3 * d.integrate + 2 * (d.window - 1);
+    assert!(peak <= bound, "{peak} planes held, bound {bound}");
+}

@@ -349,7 +349,7 @@ fn signal_loop(
 /// One coefficient's iterations from `u = v = 0`: calls `each(n, du², dv²)` per iteration and
 /// returns the final `(u, v)`.
 #[inline]
-fn iterate(
+pub(crate) fn iterate(
     z: Complex,
     coarsest: bool,
     n: usize,

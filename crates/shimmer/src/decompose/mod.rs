@@ -7,12 +7,14 @@
 //! - [`wavelet`]: the orthonormal periodised DWTs [`Wavelet3d`] and [`Wavelet2d1d`].
 //! - [`cshrink`]: the complex soft threshold `CShrink`.
 //! - [`decompose()`]: Algorithm 2, returning the cartoon `u` and the texture `v`.
+//! - [`causal`]: Algorithm 2 on a stream, one field at a time ([`CausalDecomposer`]).
 //!
 //! Paper symbols: `Ṽ = f` the compensated flow as a complex volume, `𝒞` the transform,
 //! `λ` = [`DecomposeParams::lambda`], `μ` = [`DecomposeParams::mu`], `N_max` =
 //! [`DecomposeParams::max_iterations`].
 
 mod besov;
+pub mod causal;
 pub mod cshrink;
 pub mod curvelet;
 mod error;
@@ -23,6 +25,7 @@ pub mod wavelet;
 pub use besov::{
     decompose, decompose_signal_domain, shrink_projection, DecomposeParams, Decomposition, IterationChange,
 };
+pub use causal::{decompose_causal, CausalDecomposer, CausalField, CausalParams};
 pub use curvelet::{Curvelet2d, Curvelet2dParams, Curvelet3d, Curvelet3dParams};
 pub use error::{Error, Result};
 pub use plan::{decompose_volume, plan, TransformKind};

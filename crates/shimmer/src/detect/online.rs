@@ -270,18 +270,20 @@ fn pool_thresholds(
     stats: &[FieldStats],
     params: &DetectParams,
 ) -> Vec<Threshold> {
-    let mut out = Vec::with_capacity(magnitudes.len());
     let mut pool: Vec<(ArrayView2<'_, f32>, FieldStats)> = past.iter().map(|(m, s)| (m.view(), *s)).collect();
-    for (m, s) in magnitudes.iter().zip(stats) {
-        pool.push((m.view(), *s));
-        let from = pool.len().saturating_sub(params.window);
-        let (mags, sts): (Vec<_>, Vec<_>) = pool[from..].iter().cloned().unzip();
-        out.push(match params.statistics {
-            Statistics::Paper => pooled_threshold(&sts, params.k),
-            Statistics::Robust => robust_pooled_threshold(&mags, &sts, params.k),
-        });
-    }
-    out
+    pool.extend(magnitudes.iter().zip(stats).map(|(m, s)| (m.view(), *s)));
+    // Field k of the batch is pool entry `past.len() + k`; each threshold on its own thread.
+    (past.len()..pool.len())
+        .into_par_iter()
+        .map(|end| {
+            let from = (end + 1).saturating_sub(params.window);
+            let (mags, sts): (Vec<_>, Vec<_>) = pool[from..=end].iter().cloned().unzip();
+            match params.statistics {
+                Statistics::Paper => pooled_threshold(&sts, params.k),
+                Statistics::Robust => robust_pooled_threshold(&mags, &sts, params.k),
+            }
+        })
+        .collect()
 }
 
 /// Keeps the last `w − 1` magnitudes for the thresholds to come.

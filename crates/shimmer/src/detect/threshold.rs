@@ -122,11 +122,33 @@ pub enum Statistics {
 /// (`1 / Φ⁻¹(3/4)`).
 pub const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 
-/// The `⌊n/2⌋`-th smallest of `v` (0-based; the upper median for even `n`), reordering `v`.
-/// `v` must not be empty and hold no NaN (magnitudes are checked finite before).
-fn median(v: &mut [f32]) -> f32 {
-    let mid = v.len() / 2;
-    *v.select_nth_unstable_by(mid, f32::total_cmp).1
+/// Buckets of [`kth_smallest`]: the top 16 bits of an `f32` (sign, exponent and the first 7
+/// bits of the mantissa).
+const BUCKETS: usize = 1 << 16;
+
+/// The `k`-th smallest (0-based) of the non-negative finite values that `values` yields
+/// (called twice: it must yield the same values each time), exactly what
+/// `select_nth_unstable_by(k, f32::total_cmp)` finds on them, without holding them: the bits
+/// of a non-negative `f32` order as the numbers do, so one pass counts the values per bucket
+/// of their top 16 bits, and a second keeps only the bucket holding the `k`-th (about
+/// 1/128 of an octave of magnitudes), where a selection finishes.
+fn kth_smallest<I: Iterator<Item = f32>>(values: impl Fn() -> I, k: usize) -> f32 {
+    let mut counts = vec![0u32; BUCKETS];
+    for x in values() {
+        debug_assert!(x >= 0.0 && x.is_finite());
+        counts[(x.to_bits() >> 16) as usize] += 1;
+    }
+    let mut below = 0usize;
+    let mut bucket = 0;
+    for (b, &c) in counts.iter().enumerate() {
+        if below + c as usize > k {
+            bucket = b as u32;
+            break;
+        }
+        below += c as usize;
+    }
+    let mut inside: Vec<f32> = values().filter(|x| x.to_bits() >> 16 == bucket).collect();
+    *inside.select_nth_unstable_by(k - below, f32::total_cmp).1
 }
 
 /// Robust thresholds ([`Statistics::Robust`]): field `i` pools the magnitudes of fields
@@ -153,19 +175,19 @@ pub fn robust_thresholds(
 /// The robust threshold of the last of `magnitudes` from the fields it pools (all of them,
 /// oldest first, with their summaries `stats`), as [`robust_thresholds`] computes each one.
 pub fn robust_pooled_threshold(magnitudes: &[ndarray::ArrayView2<'_, f32>], stats: &[FieldStats], k: f64) -> Threshold {
-    let mut pooled: Vec<f32> = magnitudes.iter().flat_map(|m| m.iter().copied()).collect();
-    if pooled.is_empty() {
+    let n: usize = magnitudes.iter().map(|m| m.len()).sum();
+    if n == 0 {
         return Threshold {
             mean: 0.0,
             std: 0.0,
             value: 0.0,
         };
     }
-    let med = median(&mut pooled);
-    for x in pooled.iter_mut() {
-        *x = (*x - med).abs();
-    }
-    let mad = f64::from(median(&mut pooled));
+    // The median and the MAD are the ⌊n/2⌋-th smallest (the upper median for even n) of the
+    // magnitudes and of their distances to the median.
+    let pooled = || magnitudes.iter().flat_map(|m| m.iter().copied());
+    let med = kth_smallest(pooled, n / 2);
+    let mad = f64::from(kth_smallest(|| pooled().map(|x| (x - med).abs()), n / 2));
     let std = if mad > 0.0 {
         MAD_TO_SIGMA * mad
     } else {
@@ -224,6 +246,28 @@ mod tests {
                 prop_assert!((th.mean - mean).abs() < 1e-9, "mean {} vs {}", th.mean, mean);
                 prop_assert!((th.std - std).abs() < 1e-9, "std {} vs {}", th.std, std);
                 prop_assert!((th.value - (th.mean + 5.0 * th.std)).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn the_bucketed_selection_finds_what_a_full_selection_finds() {
+        // Exact equality: both return one of the values. Values with many ties, values
+        // spread over many octaves, values in one bucket, zeros, and every rank of a few.
+        let sets: Vec<Vec<f32>> = vec![
+            (0..1001).map(|i| ((i * 7919) % 1013) as f32 * 0.01).collect(),
+            (0..4096)
+                .map(|i| 2f32.powi((i % 40) - 20) * (1.0 + (i % 7) as f32 / 8.0))
+                .collect(),
+            (0..777).map(|i| 1.0 + (i % 13) as f32 * 1e-6).collect(),
+            vec![0.0; 10],
+            vec![3.0, 0.0, 1.5, 1.5, 0.25, 7.0],
+        ];
+        for v in sets {
+            for k in [0, v.len() / 3, v.len() / 2, v.len() - 1] {
+                let mut sorted = v.clone();
+                let want = *sorted.select_nth_unstable_by(k, f32::total_cmp).1;
+                assert_eq!(kth_smallest(|| v.iter().copied(), k), want, "k = {k} of {}", v.len());
             }
         }
     }

@@ -8,6 +8,11 @@
 /// measured (40.4 and 41.4 s against 40.9 and 45.6 s; `bench/README.md`, "1080p").
 pub const MMAP_THRESHOLD: usize = 8 << 20;
 
+/// The free memory at the top of glibc's heap that it keeps for reuse rather than returning
+/// ([`return_large_blocks`]): 64 MiB, so the peak resident memory is at most that much
+/// above what is in use, and planes below [`MMAP_THRESHOLD`] are reused without page faults.
+pub const TRIM_THRESHOLD: usize = 64 << 20;
+
 /// Makes glibc's malloc serve blocks of [`MMAP_THRESHOLD`] bytes and more by `mmap`, always,
 /// so that a freed plane goes back to the system at once. By default glibc raises its mmap
 /// threshold to the size of each large block that is freed (up to 32 MiB), so that after the
@@ -19,16 +24,21 @@ pub const MMAP_THRESHOLD: usize = 8 << 20;
 ///
 /// It is a setting of the whole process, not of this library's allocations: the `shimmer`
 /// command calls it first in `main`, and the Python module when it is imported (where it
-/// applies to the interpreter's other allocations too; `crates/shimmer-py/README.md`). glibc's
-/// own settings decide when given: a `MALLOC_MMAP_THRESHOLD_` in the environment, or a
-/// `GLIBC_TUNABLES` that sets `glibc.malloc.mmap_threshold` (both read when the process
-/// starts); set one to opt out. Elsewhere (other C libraries, other systems) this does
+/// applies to the interpreter's other allocations too; `crates/shimmer-py/README.md`). It also
+/// keeps up to [`TRIM_THRESHOLD`] of freed memory for reuse (see there). glibc's own settings
+/// decide when given: a `MALLOC_MMAP_THRESHOLD_` or `MALLOC_TRIM_THRESHOLD_` in the
+/// environment, or a `GLIBC_TUNABLES` that sets `glibc.malloc.mmap_threshold` or
+/// `trim_threshold` (read when the process starts); set one to opt out. Elsewhere (other C libraries, other systems) this does
 /// nothing. Returns whether the threshold was set.
 pub fn return_large_blocks() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
-        let tuned = std::env::var_os("GLIBC_TUNABLES").is_some_and(|t| t.to_string_lossy().contains("mmap_threshold"));
-        if std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_none() && !tuned {
+        let tuned = std::env::var_os("GLIBC_TUNABLES").is_some_and(|t| {
+            let t = t.to_string_lossy();
+            t.contains("mmap_threshold") || t.contains("trim_threshold")
+        });
+        let set = |v: &str| std::env::var_os(v).is_some();
+        if !set("MALLOC_MMAP_THRESHOLD_") && !set("MALLOC_TRIM_THRESHOLD_") && !tuned {
             // SAFETY: `mallopt` sets one parameter of the allocator and touches no memory of
             // ours. glibc documents it as MT-Unsafe: it takes the main arena's lock, but a
             // `free` in another thread may at the same time raise the threshold by glibc's
@@ -38,7 +48,14 @@ pub fn return_large_blocks() -> bool {
             // (no memory is touched either way). A refused value (result 0) leaves the
             // default too.
             let ok = unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD as libc::c_int) };
-            return ok == 1;
+            // Setting the mmap threshold also stops glibc's dynamic rule from raising the trim
+            // threshold, which then stays at 128 KiB: every plane freed at the top of the heap
+            // went back to the system and the next one faulted its pages in again (a quarter
+            // of the real-time preset's time at 512², `bench/README.md`, "Real time"). Freed
+            // memory up to TRIM_THRESHOLD stays for reuse instead.
+            // SAFETY: as above.
+            let trim = unsafe { libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD as libc::c_int) };
+            return ok == 1 && trim == 1;
         }
     }
     false

@@ -185,6 +185,13 @@ impl Pipeline {
     /// its state does not decode.
     pub fn resume(&self, checkpoint: &StreamCheckpoint, collect: Collect) -> Result<Stream, Error> {
         let head = &checkpoint.head;
+        if self.config().decompose.is_causal() {
+            // A causal stream has no windows, so none is ever taken; its decomposition's
+            // history is not part of the state.
+            return Err(Error::BadCheckpoint(
+                "the causal decomposition runs without windows and so without checkpoints".into(),
+            ));
+        }
         if head.config != config_json(self) {
             return Err(Error::BadCheckpoint(
                 "it was made with other parameters than these".into(),
@@ -253,6 +260,7 @@ impl Pipeline {
                 windows: head.windows,
                 detector,
                 cameras,
+                causal: None,
                 outliers,
                 tracker,
                 filter,

@@ -2,7 +2,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::decompose::curvelet::Finest;
 use crate::decompose::{
-    Curvelet2dParams, Curvelet3dParams, DecomposeParams, TransformKind, Wavelet2d1dParams, Wavelet3dParams,
+    CausalParams, Curvelet2dParams, Curvelet3dParams, DecomposeParams, TransformKind, Wavelet2d1dParams,
+    Wavelet3dParams,
 };
 use crate::detect::DetectParams;
 use crate::flow::FlowParams;
@@ -26,6 +27,10 @@ pub enum TransformChoice {
     /// The 3-D curvelet transform over `(t, y, x)` (the paper's best method; the default).
     #[default]
     Curvelet3d,
+    /// The causal decomposition of a stream ([`crate::decompose::causal`]): each field with
+    /// the few before it, a 2-D DWT and a temporal update per field, no windows (the
+    /// real-time preset's).
+    Causal,
 }
 
 /// The decomposition stage: the frame, each frame's parameters (only the chosen one's are
@@ -47,6 +52,8 @@ pub struct DecomposeConfig {
     pub curvelet2d: Curvelet2dParams,
     /// Parameters of `curvelet3d`.
     pub curvelet3d: Curvelet3dParams,
+    /// Parameters of `causal`.
+    pub causal: CausalParams,
     /// λ, μ, iterations, tolerance (Algorithm 2).
     #[serde(flatten)]
     pub params: DecomposeParams,
@@ -83,16 +90,23 @@ impl DecomposeConfig {
         }
     }
 
-    /// The transform to plan, `None` for no decomposition (CurveLab's defaults for any
+    /// The transform to plan, `None` for no decomposition or the causal one, which plans no
+    /// volume transform ([`DecomposeConfig::is_causal`]; CurveLab's defaults for any
     /// parameter left unset; see [`DecomposeConfig::kind_for`]).
     pub fn kind(&self) -> Option<TransformKind> {
         match self.transform {
-            TransformChoice::None => None,
+            TransformChoice::None | TransformChoice::Causal => None,
             TransformChoice::Wavelet3d => Some(TransformKind::Wavelet3d(self.wavelet3d)),
             TransformChoice::Wavelet2d1d => Some(TransformKind::Wavelet2d1d(self.wavelet2d1d)),
             TransformChoice::Curvelet2d => Some(TransformKind::Curvelet2d(self.curvelet2d.clone())),
             TransformChoice::Curvelet3d => Some(TransformKind::Curvelet3d(self.curvelet3d.clone())),
         }
+    }
+
+    /// Whether the decomposition is the causal one (a stream decomposed field by field, no
+    /// windows).
+    pub fn is_causal(&self) -> bool {
+        self.transform == TransformChoice::Causal
     }
 }
 
@@ -126,6 +140,50 @@ pub struct PipelineConfig {
     pub filter: FilterParams,
     /// The temporal windows of the streaming pipeline ([`super::Stream`], issue 15).
     pub stream: StreamParams,
+}
+
+/// A named starting configuration: what `shimmer detect --preset` and a configuration
+/// file's top-level `preset` key start from before any other key or flag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// [`PipelineConfig::default`]: the paper's pipeline (TV-L1, 3-D curvelets in windows).
+    #[default]
+    Default,
+    /// [`PipelineConfig::realtime`]: DIS, the causal decomposition, detection a few fields
+    /// behind the newest (issue 16).
+    Realtime,
+}
+
+impl Preset {
+    /// The preset's configuration.
+    pub fn config(self) -> PipelineConfig {
+        match self {
+            Preset::Default => PipelineConfig::default(),
+            Preset::Realtime => PipelineConfig::realtime(),
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// The real-time preset (issue 16; choices and figures in `docs/choices.md`, "The
+    /// real-time preset"): DIS optical flow (OpenCV's `ultrafast` preset searched down to
+    /// full resolution, finest scale 0: the quarter resolution of its presets loses objects
+    /// of 15 px, and its variational refinement smooths them away), the Gaussian camera
+    /// model, the causal decomposition ([`crate::decompose::causal`], 8 fields of history),
+    /// and detection with a temporal integration of 5 fields (each field final 2 fields
+    /// after it arrives). Everything else is the default's.
+    pub fn realtime() -> Self {
+        let mut cfg = PipelineConfig::default();
+        cfg.flow.method = crate::flow::FlowMethod::Dis;
+        cfg.flow.dis = crate::flow::DisParams {
+            finest_scale: 0,
+            ..crate::flow::DisParams::preset(crate::flow::DisPreset::UltraFast)
+        };
+        cfg.decompose.transform = TransformChoice::Causal;
+        cfg.detect.integrate = 5;
+        cfg
+    }
 }
 
 #[cfg(test)]

@@ -22,9 +22,9 @@ mod run;
 pub mod shard;
 mod stream;
 
-pub use allocator::{return_large_blocks, MMAP_THRESHOLD};
+pub use allocator::{return_large_blocks, MMAP_THRESHOLD, TRIM_THRESHOLD};
 pub use checkpoint::StreamCheckpoint;
-pub use config::{DecomposeConfig, PipelineConfig, TransformChoice};
+pub use config::{DecomposeConfig, PipelineConfig, Preset, TransformChoice};
 pub use fit::{fit_window, SHORTEST_FITTED_WINDOW, WINDOW_BUDGET};
 pub use masks::track_masks;
 pub use merge::{agreement, merge_shards, merge_tracks, Agreement, MergeParams, Merged, ShardTracks};

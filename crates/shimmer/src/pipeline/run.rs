@@ -101,6 +101,9 @@ impl Pipeline {
             }));
         }
         config.decompose.params.validate()?;
+        if config.decompose.is_causal() {
+            config.decompose.causal.validate()?;
+        }
         config.detect.validate()?;
         config.track.validate()?;
         config.filter.validate()?;
@@ -141,7 +144,14 @@ impl Pipeline {
     /// the `integrate − 1` further fields the detector holds for its temporal integration.
     /// `None` when that is unbounded (a whole-clip stream of unknown length).
     pub fn memory_estimate(&self, frames: Option<usize>, (h, w): (usize, usize)) -> Option<u64> {
-        let fields = self.config.stream.window_for(frames.map(|f| f.saturating_sub(1)))? as u64;
+        let fields = if self.config.decompose.is_causal() {
+            // No windows: a flow batch of fields at a time, and the history's spatial
+            // coefficients (one complex plane each, 8 of the 73 bytes).
+            let batch = 2 * rayon::current_num_threads().max(1) as u64;
+            batch + (self.config.decompose.causal.history as u64 * 8).div_ceil(BYTES_PER_PIXEL_FIELD)
+        } else {
+            self.config.stream.window_for(frames.map(|f| f.saturating_sub(1)))? as u64
+        };
         let held = self.config.detect.integrate.saturating_sub(1) as u64;
         let per_pixel = BYTES_PER_PIXEL_FIELD * (fields + 1) + DETECTOR_BYTES_PER_PIXEL_FIELD * held;
         Some(per_pixel * h as u64 * w as u64)
@@ -159,6 +169,10 @@ impl Pipeline {
             });
         }
         motion::Camera::new(h, w, &self.config.camera)?;
+        if self.config.decompose.is_causal() {
+            decompose::CausalDecomposer::new(self.config.decompose.causal, &self.config.decompose.params, (h, w))?;
+            return Ok(());
+        }
         let window = (self.config.stream.window_for(Some(t)).unwrap_or(t), h, w);
         if let Some(kind) = self.config.decompose.kind_for(window) {
             decompose::plan(&kind, window)?;

@@ -230,6 +230,9 @@ pub struct Stream {
     pub(super) outliers: VecDeque<usize>,
     pub(super) tracker: Tracker,
     pub(super) filter: OnlineFilter,
+    /// The causal decomposition (`decompose.transform = "causal"`), planned when the first
+    /// field arrives; then there are no windows.
+    pub(super) causal: Option<decompose::CausalDecomposer>,
     pub(super) timings: Vec<(String, f64)>,
 }
 
@@ -259,6 +262,7 @@ impl Pipeline {
             outliers: VecDeque::new(),
             tracker: Tracker::new(cfg.track.clone())?,
             filter: OnlineFilter::new(cfg.filter.clone(), cfg.track.report_coasting)?,
+            causal: None,
             timings: ["flow", "camera", "outliers", "decompose", "detect", "track", "filter"]
                 .iter()
                 .map(|s| (s.to_string(), 0.0))
@@ -285,7 +289,8 @@ impl Stream {
 
     /// Planes of `h × w` the stream holds now: the frames waiting for their flow, `V` and
     /// `M` of the buffered fields, the last window's share, the camera fields waiting for
-    /// tracking and the detector's ([`OnlineDetector::planes_held`]). Bounded by the window
+    /// tracking, the detector's ([`OnlineDetector::planes_held`]) and the causal
+    /// decomposition's history. Bounded by the window
     /// (about `2 W` plus a flow batch), whatever the stream's length: what a test of bounded
     /// memory watches.
     pub fn planes_held(&self) -> usize {
@@ -294,7 +299,8 @@ impl Stream {
             .iter()
             .map(|r| 1 + r.stages.as_ref().map_or(0, |(_, x)| 1 + usize::from(x.is_some())))
             .sum();
-        self.frames.len() + 2 * self.buf.len() + rest + self.cameras.len() + self.detector.planes_held()
+        let causal = self.causal.as_ref().map_or(0, |c| c.planes_held());
+        self.frames.len() + 2 * self.buf.len() + rest + self.cameras.len() + self.detector.planes_held() + causal
     }
 
     fn time(&mut self, stage: usize, t: Instant) {
@@ -388,6 +394,9 @@ impl Stream {
                 camera: m.to_owned(),
             });
         }
+        if self.pipeline.config().decompose.is_causal() {
+            return self.push_causal(&fields, &camera);
+        }
         self.fields_in += fields.len();
         let mut update = StreamUpdate::default();
         let window = self.window();
@@ -444,6 +453,54 @@ impl Stream {
         self.timings[6].1 += t.elapsed().as_secs_f64();
         update.states.extend(states);
         Ok((update, self.timings))
+    }
+
+    /// The causal path: each field decomposed with the few before it as it arrives, then
+    /// handed to detection at once. No outlier test (a leave-one-out at κ = 5 needs 27
+    /// fields or more; `docs/choices.md`, "A causal decomposition").
+    fn push_causal(&mut self, fields: &FlowVolume, camera: &FlowVolume) -> Result<StreamUpdate, Error> {
+        let cfg = self.pipeline.config();
+        let (_, h, w) = fields.dim();
+        if self.causal.is_none() {
+            self.causal = Some(decompose::CausalDecomposer::new(
+                cfg.decompose.causal,
+                &cfg.decompose.params,
+                (h, w),
+            )?);
+        }
+        let start = self.fields_in;
+        self.fields_in += fields.len();
+        let (collect, first_frame) = (self.collect, self.first_frame);
+        let wanted = |k: usize| collects(collect, first_frame, k);
+        let vc: Vec<Array2<Complex>> = fields
+            .as_complex()
+            .axis_iter(Axis(0))
+            .zip(camera.as_complex().axis_iter(Axis(0)))
+            .map(|(v, m)| &v - &m)
+            .collect();
+        let t = Instant::now();
+        let views: Vec<_> = vc.iter().map(|x| x.view()).collect();
+        let texture = (start..self.fields_in).any(wanted);
+        let parts = self.causal.as_mut().expect("planned above").push(&views, texture)?;
+        drop(views);
+        self.time(3, t);
+        let rest: Vec<Rest> = parts
+            .into_iter()
+            .zip(vc)
+            .enumerate()
+            .map(|(k, (p, vc))| Rest {
+                field: start + k,
+                on: p.cartoon,
+                stages: wanted(start + k).then_some((vc, p.texture)),
+                outlier: false,
+            })
+            .collect();
+        let update = self.emit(rest)?;
+        while self.buf_from < self.joined && !self.buf.is_empty() {
+            self.buf.pop_front();
+            self.buf_from += 1;
+        }
+        Ok(update)
     }
 
     /// Outliers and decomposition over fields `start .. start + W` (to the stream's end when

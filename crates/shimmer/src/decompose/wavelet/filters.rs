@@ -124,6 +124,39 @@ impl Wavelet {
     }
 }
 
+impl Wavelet {
+    /// `levels` capped at the deepest level every axis supports ([`Wavelet::max_level`]), for
+    /// the plan of `transform`; `axes` are `(name, samples)`.
+    ///
+    /// # Errors
+    /// [`Error::TooShort`](crate::decompose::Error::TooShort) naming the first axis that
+    /// cannot take one level, with `hint` for the user.
+    pub(crate) fn capped_levels(
+        self,
+        levels: usize,
+        axes: &[(&'static str, usize)],
+        transform: &'static str,
+        hint: &'static str,
+    ) -> crate::decompose::Result<usize> {
+        let mut levels = levels;
+        for &(axis, n) in axes {
+            let max = self.max_level(n);
+            if max == 0 {
+                return Err(crate::decompose::Error::TooShort {
+                    transform,
+                    axis,
+                    len: n,
+                    wavelet: self.name(),
+                    needed: 2 * (self.taps() - 1),
+                    hint,
+                });
+            }
+            levels = levels.min(max);
+        }
+        Ok(levels)
+    }
+}
+
 impl std::fmt::Display for Wavelet {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

@@ -13,10 +13,10 @@
 //! the caller's coefficients, the inverse in the caller's output), only the approximations of
 //! intermediate levels (1/8 and 1/64 of the volume for wavelet3d) and a few padding frames.
 
-mod filters;
-mod frame;
+pub(crate) mod filters;
+pub(crate) mod frame;
 mod kernels;
-mod slots;
+pub(crate) mod slots;
 mod wavelet2d1d;
 mod wavelet3d;
 

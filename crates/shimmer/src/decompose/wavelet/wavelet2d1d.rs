@@ -106,21 +106,12 @@ impl Wavelet2d1d {
             });
         }
         let wv = params.wavelet;
-        let mut ls = params.spatial_levels;
-        for (axis, n) in [("row", h), ("column", w)] {
-            let max = wv.max_level(n);
-            if max == 0 {
-                return Err(Error::TooShort {
-                    transform: "wavelet2d1d",
-                    axis,
-                    len: n,
-                    wavelet: wv.name(),
-                    needed: 2 * (wv.taps() - 1),
-                    hint: "; use a shorter wavelet (--wavelet haar|db2)",
-                });
-            }
-            ls = ls.min(max);
-        }
+        let ls = wv.capped_levels(
+            params.spatial_levels,
+            &[("row", h), ("column", w)],
+            "wavelet2d1d",
+            "; use a shorter wavelet (--wavelet haar|db2)",
+        )?;
         let lt = params.temporal_levels.min(wv.max_level(t));
         let padded = (padded_len(t, lt), padded_len(h, ls), padded_len(w, ls));
         let (tp, hp, wp) = padded;

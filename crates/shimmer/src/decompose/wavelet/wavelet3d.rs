@@ -80,21 +80,12 @@ impl Wavelet3d {
             });
         }
         let wv = params.wavelet;
-        let mut levels = params.levels;
-        for (axis, n) in [("time", t), ("row", h), ("column", w)] {
-            let max = wv.max_level(n);
-            if max == 0 {
-                return Err(Error::TooShort {
-                    transform: "wavelet3d",
-                    axis,
-                    len: n,
-                    wavelet: wv.name(),
-                    needed: 2 * (wv.taps() - 1),
-                    hint: "; use a shorter wavelet (--wavelet haar|db2) or wavelet2d1d, which can skip the time axis",
-                });
-            }
-            levels = levels.min(max);
-        }
+        let levels = wv.capped_levels(
+            params.levels,
+            &[("time", t), ("row", h), ("column", w)],
+            "wavelet3d",
+            "; use a shorter wavelet (--wavelet haar|db2) or wavelet2d1d, which can skip the time axis",
+        )?;
         Ok(Wavelet3d {
             shape,
             padded: (padded_len(t, levels), padded_len(h, levels), padded_len(w, levels)),

@@ -254,8 +254,8 @@ pub enum TransformArg {
     Wavelet3d,
     /// 2-D wavelet transform per frame ⊗ 1-D along time (keeps spatial scales on short clips).
     Wavelet2d1d,
-    /// Causal: each field with the 7 before it (2-D wavelets ⊗ Haar in time), no windows:
-    /// the real-time preset's
+    /// Causal: each field with the `history − 1` before it (2-D wavelets ⊗ Haar in time), no
+    /// windows: the real-time preset's
     Causal,
     /// No decomposition.
     None,

@@ -4,7 +4,6 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context as _;
-use serde::Deserialize as _;
 use serde::Serialize;
 use shimmer::core::{FlowVolume, Image, Track};
 use shimmer::io::mot::{detection_rows, read_mot, track_rows, write_mot, MotFile, MotRow};
@@ -109,34 +108,13 @@ pub fn read_config_over(path: &Path, preset: Option<Preset>) -> anyhow::Result<P
     let text = std::fs::read_to_string(path).map_err(|e| bad_input(format!("{}: {e}", path.display())))?;
     let bad =
         |e: &dyn std::fmt::Display| bad_input(format!("{}: {}", path.display(), e.to_string().replace('\n', " ")));
-    let mut table: toml::Table = toml::from_str(&text).map_err(|e| bad(&e))?;
-    let own = match table.remove("preset") {
-        None => None,
-        Some(v) => {
-            Some(Preset::deserialize(v).map_err(|e| bad(&format!("preset: {e} (the presets: default, realtime)")))?)
-        }
-    };
-    match preset.or(own) {
+    let table: toml::Table = toml::from_str(&text).map_err(|e| bad(&e))?;
+    if preset.is_none() && !table.contains_key("preset") {
         // No preset: parsed from the text, so that errors give their line.
-        None => toml::from_str(&text).map_err(|e| bad(&e)),
-        Some(p) => {
-            let mut base = toml::Table::try_from(p.config()).expect("a configuration serialises");
-            merge_tables(&mut base, table);
-            PipelineConfig::deserialize(toml::Value::Table(base)).map_err(|e| bad(&e))
-        }
+        return toml::from_str(&text).map_err(|e| bad(&e));
     }
-}
-
-/// Puts every key of `over` into `base`, section by section.
-fn merge_tables(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
-    }
+    let file = serde_json::to_value(table).map_err(|e| bad(&e))?;
+    PipelineConfig::with_preset(file, preset).map_err(|e| bad(&e))
 }
 
 /// The flags that choose the pipeline's parameters: `detect`'s, which `watch` shares so
@@ -793,7 +771,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
     if !args.no_memory_check {
         check_memory(&pipeline, &input, seq.len(), seq.dim())?;
     }
-    if args.masks && cfg.stream.window_for(Some(seq.len() - 1)) != Some(seq.len() - 1) {
+    if args.masks && !cfg.decompose.is_causal() && cfg.stream.window_for(Some(seq.len() - 1)) != Some(seq.len() - 1) {
         return Err(bad_input(format!(
             "{}: --masks needs the whole clip in one window, but its {} fields exceed --window {} (raise it, or 0 for \
              the whole clip)",
@@ -823,7 +801,7 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         false => None,
         true => match crate::resume::plan(&dir, &record, &identity)? {
             crate::resume::Plan::Finished => {
-                println!(
+                eprintln!(
                     "{} already holds the finished run of this input and these parameters: nothing to do",
                     dir.display()
                 );
@@ -880,7 +858,8 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
             frame_offset: shard.as_ref().map_or(0, |s| s.range.offset()),
             shard_filter: shard.as_ref().map(|s| (&s.config.filter, &s.config.track)),
             jsonl: args.jsonl.as_deref(),
-            checkpoints: shard.is_none().then_some(identity.as_str()),
+            // A causal run has no windows, so no checkpoint to write (and none to resume from).
+            checkpoints: (shard.is_none() && !cfg.decompose.is_causal()).then_some(identity.as_str()),
             resume: resume.as_ref(),
             observer: None,
         },

@@ -138,6 +138,7 @@ fn the_realtime_preset_feeds_json_only_on_stdout_a_few_fields_behind() {
         .arg(&run)
         .arg("--truth")
         .arg(sim.join("gt.txt"))
+        .env("RAYON_NUM_THREADS", "2")
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -152,15 +153,15 @@ fn the_realtime_preset_feeds_json_only_on_stdout_a_few_fields_behind() {
         .collect();
     assert_eq!(frames, (1..=39).collect::<Vec<_>>());
     assert!(String::from_utf8_lossy(&out.stderr).contains("results in"));
-    // No windows: a field is final once its flow batch (one pair per thread) is solved and
-    // the detector's integration (5 fields: 2 ahead) has arrived; the windowed default
-    // would wait up to 64 fields. So the largest latency is at least the integration's 2
-    // frames and at most 2 + the flow batch (64 threads at most here) + 1.
+    // No windows: a field is final once its flow batch (one pair per thread, 2 threads here)
+    // is solved and the detector's integration (5 fields: 2 ahead) has arrived; the
+    // windowed default would wait up to 64 fields. So the largest latency is at least the
+    // integration's 2 frames and at most 2 + the flow batch (2) + 1.
     let record = run_json(&run).unwrap();
     assert_eq!(record["parameters"]["decompose"]["transform"], "causal");
     let lat = &record["results"]["latency"];
     let max = lat["frames"]["max"].as_u64().expect("latency measured");
-    assert!((2..=2 + 64 + 1).contains(&max), "{lat}");
+    assert!((2..=2 + 2 + 1).contains(&max), "{lat}");
     // The tiny scene's object is found by the preset too (F1 well above 0.5).
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("metrics.json")).unwrap()).unwrap();

@@ -35,9 +35,17 @@ fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<(PipelineConfig, bool)> {
             .and_then(|s| s.as_object())
             .is_some_and(|s| s.contains_key("window") || s.contains_key("overlap"))
     };
+    // A top-level `preset` key starts the configuration from that preset, as in a file that
+    // `shimmer detect --config` reads.
+    let with_preset = |what: &str, value: serde_json::Value| {
+        PipelineConfig::with_preset(value, None).map_err(|e| arg_error(what, e.replace('\n', " ")))
+    };
     if obj.cast::<PyDict>().is_ok() {
         let value = to_json("config", obj)?;
         let set = sets_windows(&value);
+        if value.get("preset").is_some() {
+            return Ok((with_preset("config", value)?, set));
+        }
         return Ok((from_value("config", value)?, set));
     }
     if obj.cast::<PyString>().is_ok() || obj.hasattr("__fspath__")? {
@@ -50,7 +58,11 @@ fn config_arg(obj: &Bound<'_, PyAny>) -> PyResult<(PipelineConfig, bool)> {
         })?;
         let bad = |e: toml::de::Error| arg_error(&path.display().to_string(), e.to_string().replace('\n', " "));
         let table: toml::Table = toml::from_str(&text).map_err(bad)?;
-        let set = sets_windows(&serde_json::to_value(table).map_err(value_error)?);
+        let value = serde_json::to_value(table).map_err(value_error)?;
+        let set = sets_windows(&value);
+        if value.get("preset").is_some() {
+            return Ok((with_preset(&path.display().to_string(), value)?, set));
+        }
         return Ok((toml::from_str(&text).map_err(bad)?, set));
     }
     Err(arg_error(

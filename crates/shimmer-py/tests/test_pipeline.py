@@ -46,6 +46,23 @@ def test_a_config_dict_or_toml_file_configures_as_shimmer_detect_config(cli, tin
     assert shimmer.to_mot(r.detections) == (tmp_path / "run" / "detections.txt").read_text()
 
 
+def test_a_preset_key_starts_the_config_from_that_preset(cli, tmp_path):
+    # As `shimmer detect --config` reads `preset = "realtime"`: the preset, then the other keys.
+    p = shimmer.Pipeline({"preset": "realtime", "detect": {"k": 4.0}})
+    c = p.config
+    assert c["decompose"]["transform"] == "causal" and c["flow"]["method"] == "dis"
+    assert c["detect"]["k"] == 4.0 and c["detect"]["integrate"] == 5
+    toml = tmp_path / "rt.toml"
+    toml.write_text('preset = "realtime"\n[detect]\nk = 4.0\n')
+    assert shimmer.Pipeline(toml).config == c
+    printed = cli("detect", "--print-config", "--preset", "realtime", "--config", toml)
+    assert shimmer.Pipeline({}).to_toml() != printed
+    (tmp_path / "printed.toml").write_text(printed)
+    assert shimmer.Pipeline(tmp_path / "printed.toml").config == c
+    with pytest.raises(ValueError, match="fastest"):
+        shimmer.Pipeline({"preset": "fastest"})
+
+
 def test_to_toml_prints_what_print_config_prints(cli):
     assert shimmer.Pipeline().to_toml() == cli("detect", "--print-config")
 

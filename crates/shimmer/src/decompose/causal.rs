@@ -425,8 +425,8 @@ mod tests {
 
     #[test]
     fn the_newest_field_is_the_window_decomposition_of_wavelet2d1d_with_haar_in_time() {
-        // The 2-D wavelet in space need not be Haar: db2 with 2 levels on 32 × 40 (40 is
-        // not a multiple of 4: the padding is cropped as decompose_volume crops it).
+        // 30 × 40 with 2 levels: 30 is not a multiple of 4, so the padding is cropped as
+        // decompose_volume crops it.
         let (h, w) = (30, 40);
         let vol = volume(12, h, w, 1);
         let params = CausalParams {
@@ -434,14 +434,13 @@ mod tests {
             spatial_levels: 2,
             history: 8,
         };
-        let got = causal(&vol, params, 3);
         let kind = TransformKind::Wavelet2d1d(Wavelet2d1dParams {
             wavelet: Wavelet::Haar,
             spatial_levels: 2,
             temporal_levels: 3,
         });
-        // Wavelet2d1d uses one wavelet on every axis: to compare, the reference needs Haar
-        // in space too, so the spatial wavelet is compared in a second run with Haar.
+        // Wavelet2d1d uses one wavelet on every axis, so the reference needs Haar in space
+        // too; another spatial wavelet is compared in the one-field test below.
         let haar = CausalParams {
             wavelet: Wavelet::Haar,
             ..params
@@ -467,11 +466,6 @@ mod tests {
             assert!(
                 relative(got_haar[t].texture.as_ref().unwrap(), v.view()) < 1e-5,
                 "texture of field {t}"
-            );
-            // With db2 in space the result differs, but the cartoon keeps the blob.
-            assert!(
-                got[t].cartoon.iter().any(|z| z.norm() > 1.0),
-                "db2 cartoon of field {t}"
             );
         }
     }
@@ -502,17 +496,18 @@ mod tests {
 
     #[test]
     fn one_field_of_history_is_the_2d_decomposition_of_each_field() {
-        let (h, w) = (32, 32);
+        // db2 in space (the spatial transform is not Haar here), 30 × 40 padded to 32 × 40.
+        let (h, w) = (30, 40);
         let vol = volume(3, h, w, 3);
         let params = CausalParams {
-            wavelet: Wavelet::Haar,
-            spatial_levels: 3,
+            wavelet: Wavelet::Db2,
+            spatial_levels: 2,
             history: 1,
         };
         let got = causal(&vol, params, 2);
         let kind = TransformKind::Wavelet2d1d(Wavelet2d1dParams {
-            wavelet: Wavelet::Haar,
-            spatial_levels: 3,
+            wavelet: Wavelet::Db2,
+            spatial_levels: 2,
             temporal_levels: 0,
         });
         for (t, g) in got.iter().enumerate() {

@@ -135,7 +135,8 @@ const BUCKETS: usize = 1 << 16;
 fn kth_smallest<I: Iterator<Item = f32>>(values: impl Fn() -> I, k: usize) -> f32 {
     let mut counts = vec![0u32; BUCKETS];
     for x in values() {
-        debug_assert!(x >= 0.0 && x.is_finite());
+        // Non-negative and finite, and not −0.0 (its sign bit would sort it last).
+        debug_assert!(x.to_bits() >> 31 == 0 && x.is_finite());
         counts[(x.to_bits() >> 16) as usize] += 1;
     }
     let mut below = 0usize;
@@ -253,7 +254,8 @@ mod tests {
     #[test]
     fn the_bucketed_selection_finds_what_a_full_selection_finds() {
         // Exact equality: both return one of the values. Values with many ties, values
-        // spread over many octaves, values in one bucket, zeros, and every rank of a few.
+        // spread over many octaves, values in one bucket, zeros, values on both sides of a
+        // bucket's edge; a few ranks of the large sets, every rank of the small ones.
         let sets: Vec<Vec<f32>> = vec![
             (0..1001).map(|i| ((i * 7919) % 1013) as f32 * 0.01).collect(),
             (0..4096)
@@ -262,9 +264,24 @@ mod tests {
             (0..777).map(|i| 1.0 + (i % 13) as f32 * 1e-6).collect(),
             vec![0.0; 10],
             vec![3.0, 0.0, 1.5, 1.5, 0.25, 7.0],
+            // 1.0 starts a bucket; the largest f32 below it ends the one before.
+            (0..9)
+                .map(|i| {
+                    if i % 3 == 0 {
+                        f32::from_bits(0x3F7F_FFFF)
+                    } else {
+                        1.0 + i as f32 * 1e-7
+                    }
+                })
+                .collect(),
         ];
         for v in sets {
-            for k in [0, v.len() / 3, v.len() / 2, v.len() - 1] {
+            let ranks: Vec<usize> = if v.len() <= 16 {
+                (0..v.len()).collect()
+            } else {
+                vec![0, v.len() / 3, v.len() / 2, v.len() - 1]
+            };
+            for k in ranks {
                 let mut sorted = v.clone();
                 let want = *sorted.select_nth_unstable_by(k, f32::total_cmp).1;
                 assert_eq!(kth_smallest(|| v.iter().copied(), k), want, "k = {k} of {}", v.len());

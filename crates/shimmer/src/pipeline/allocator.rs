@@ -8,9 +8,11 @@
 /// measured (40.4 and 41.4 s against 40.9 and 45.6 s; `bench/README.md`, "1080p").
 pub const MMAP_THRESHOLD: usize = 8 << 20;
 
-/// The free memory at the top of glibc's heap that it keeps for reuse rather than returning
-/// ([`return_large_blocks`]): 64 MiB, so the peak resident memory is at most that much
-/// above what is in use, and planes below [`MMAP_THRESHOLD`] are reused without page faults.
+/// The free memory at the top of each of glibc's heaps that it keeps for reuse rather than
+/// returning ([`return_large_blocks`]): 64 MiB, so planes below [`MMAP_THRESHOLD`] are reused
+/// without page faults. It is per heap (glibc gives threads arenas of their own), and free
+/// memory below a heap's top is kept whatever this is; measured on the default pipeline at
+/// 512² × 100 frames: +1.4 % peak (`bench/README.md`, "Real time").
 pub const TRIM_THRESHOLD: usize = 64 << 20;
 
 /// Makes glibc's malloc serve blocks of [`MMAP_THRESHOLD`] bytes and more by `mmap`, always,

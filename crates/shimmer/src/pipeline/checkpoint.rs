@@ -132,7 +132,8 @@ impl Stream {
     /// The stream's state now, with the caller's `note` (anything a caller needs to resume
     /// with it, such as how much of its outputs the checkpoint covers). Meant for a window
     /// boundary ([`Stream::windows`] just grew), where it holds the fewest fields; valid at
-    /// any point between pushes.
+    /// any point between pushes. A causal stream (`decompose.transform = "causal"`) has no
+    /// windows: [`Pipeline::resume`] refuses its checkpoints.
     pub fn checkpoint(&self, note: &str) -> StreamCheckpoint {
         let s = self;
         let head = Head {

@@ -60,7 +60,8 @@ pub struct DecomposeConfig {
 }
 
 impl DecomposeConfig {
-    /// The transform to plan for a `(T, H, W)` volume, `None` for no decomposition.
+    /// The transform to plan for a `(T, H, W)` volume, `None` for no decomposition or the
+    /// causal one ([`DecomposeConfig::is_causal`]).
     ///
     /// When `curvelet3d.nbscales` is not set, CurveLab's default `⌊log2 min(T, H, W)⌋ − 2`
     /// leaves no curvelet scale for clips of fewer than 33 frames (32 fields); shimmer then
@@ -107,6 +108,23 @@ impl DecomposeConfig {
     /// windows).
     pub fn is_causal(&self) -> bool {
         self.transform == TransformChoice::Causal
+    }
+}
+
+/// Puts every key of `over` into `base`, object by object.
+fn merge_json(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) if slot.is_object() && v.is_object() => merge_json(slot, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
     }
 }
 
@@ -166,6 +184,27 @@ impl Preset {
 }
 
 impl PipelineConfig {
+    /// The configuration a file's keys give (`file`: its parsed table, as JSON) when they
+    /// start from `preset`, or else from the file's own top-level `preset` key, or else from
+    /// the defaults: the preset's configuration with every key of the file put over it,
+    /// section by section. What `shimmer detect --config` and the Python module read.
+    ///
+    /// # Errors
+    /// A text naming the key: an unknown preset, an unknown key or a bad value.
+    pub fn with_preset(mut file: serde_json::Value, preset: Option<Preset>) -> Result<Self, String> {
+        let own = match file.as_object_mut().and_then(|o| o.remove("preset")) {
+            None => None,
+            Some(v) => Some(
+                serde_json::from_value::<Preset>(v)
+                    .map_err(|e| format!("preset: {e} (the presets: default, realtime)"))?,
+            ),
+        };
+        let base = preset.or(own).unwrap_or_default().config();
+        let mut merged = serde_json::to_value(base).expect("a configuration serialises");
+        merge_json(&mut merged, file);
+        serde_json::from_value(merged).map_err(|e| e.to_string())
+    }
+
     /// The real-time preset (issue 16; choices and figures in `docs/choices.md`, "The
     /// real-time preset"): DIS optical flow (OpenCV's `ultrafast` preset searched down to
     /// full resolution, finest scale 0: the quarter resolution of its presets loses objects

@@ -38,7 +38,11 @@ pub fn fit_window(
         let p = Pipeline::new(c.clone())?;
         Ok(p.memory_estimate(frames, dim).map(|b| b + extra(c)))
     };
-    if cfg.stream.window <= SHORTEST_FITTED_WINDOW || need(cfg)?.is_none_or(|b| b <= budget) {
+    // The causal decomposition has no windows to fit.
+    if cfg.decompose.is_causal()
+        || cfg.stream.window <= SHORTEST_FITTED_WINDOW
+        || need(cfg)?.is_none_or(|b| b <= budget)
+    {
         return Ok(None);
     }
     let mut fitted = cfg.clone();

@@ -145,9 +145,9 @@ impl Pipeline {
     /// `None` when that is unbounded (a whole-clip stream of unknown length).
     pub fn memory_estimate(&self, frames: Option<usize>, (h, w): (usize, usize)) -> Option<u64> {
         let fields = if self.config.decompose.is_causal() {
-            // No windows: a flow batch of fields at a time, and the history's spatial
-            // coefficients (one complex plane each, 8 of the 73 bytes).
-            let batch = 2 * rayon::current_num_threads().max(1) as u64;
+            // No windows: a flow batch of fields at a time (one pair per thread), and the
+            // history's spatial coefficients (one complex plane each, 8 of the 73 bytes).
+            let batch = rayon::current_num_threads().max(1) as u64;
             batch + (self.config.decompose.causal.history as u64 * 8).div_ceil(BYTES_PER_PIXEL_FIELD)
         } else {
             self.config.stream.window_for(frames.map(|f| f.saturating_sub(1)))? as u64

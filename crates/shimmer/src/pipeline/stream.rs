@@ -432,7 +432,7 @@ impl Stream {
             });
         }
         let n = self.fields_in;
-        if self.joined < n {
+        if self.joined < n && !self.pipeline.config().decompose.is_causal() {
             if self.last_end == n && !self.rest_dropped {
                 // The last window processed ends with the stream: its rest is final as it is.
                 let rest = std::mem::take(&mut self.rest);
@@ -469,7 +469,7 @@ impl Stream {
             )?);
         }
         let start = self.fields_in;
-        self.fields_in += fields.len();
+        let end = start + fields.len();
         let (collect, first_frame) = (self.collect, self.first_frame);
         let wanted = |k: usize| collects(collect, first_frame, k);
         let vc: Vec<Array2<Complex>> = fields
@@ -480,9 +480,11 @@ impl Stream {
             .collect();
         let t = Instant::now();
         let views: Vec<_> = vc.iter().map(|x| x.view()).collect();
-        let texture = (start..self.fields_in).any(wanted);
+        let texture = (start..end).any(wanted);
         let parts = self.causal.as_mut().expect("planned above").push(&views, texture)?;
         drop(views);
+        // Counted once decomposed: a failed push leaves the stream as it was.
+        self.fields_in = end;
         self.time(3, t);
         let rest: Vec<Rest> = parts
             .into_iter()

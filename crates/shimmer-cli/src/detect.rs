@@ -801,10 +801,16 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         false => None,
         true => match crate::resume::plan(&dir, &record, &identity)? {
             crate::resume::Plan::Finished => {
-                eprintln!(
+                let msg = format!(
                     "{} already holds the finished run of this input and these parameters: nothing to do",
                     dir.display()
                 );
+                // Standard output, unless it carries the JSON lines (`--jsonl -`).
+                if args.jsonl.as_deref() == Some(Path::new("-")) {
+                    eprintln!("{msg}");
+                } else {
+                    println!("{msg}");
+                }
                 return Ok(());
             }
             crate::resume::Plan::Continue(r) => Some(r),

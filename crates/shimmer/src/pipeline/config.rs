@@ -210,8 +210,9 @@ impl PipelineConfig {
     /// full resolution, finest scale 0: the quarter resolution of its presets loses objects
     /// of 15 px, and its variational refinement smooths them away), the Gaussian camera
     /// model, the causal decomposition ([`crate::decompose::causal`], 8 fields of history),
-    /// and detection with a temporal integration of 5 fields (each field final 2 fields
-    /// after it arrives). Everything else is the default's.
+    /// detection with a temporal integration of 5 fields (each field final 2 fields after it
+    /// arrives), and tracks confirmed after 5 hits rather than 3 (DIS's errors make more
+    /// short false tracks). Everything else is the default's.
     pub fn realtime() -> Self {
         let mut cfg = PipelineConfig::default();
         cfg.flow.method = crate::flow::FlowMethod::Dis;
@@ -221,6 +222,7 @@ impl PipelineConfig {
         };
         cfg.decompose.transform = TransformChoice::Causal;
         cfg.detect.integrate = 5;
+        cfg.track.min_hits = 5;
         cfg
     }
 }

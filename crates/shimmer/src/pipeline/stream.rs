@@ -395,7 +395,7 @@ impl Stream {
             });
         }
         if self.pipeline.config().decompose.is_causal() {
-            return self.push_causal(&fields, &camera);
+            return self.push_causal(&compensated);
         }
         self.fields_in += fields.len();
         let mut update = StreamUpdate::default();
@@ -458,9 +458,9 @@ impl Stream {
     /// The causal path: each field decomposed with the few before it as it arrives, then
     /// handed to detection at once. No outlier test (a leave-one-out at κ = 5 needs 27
     /// fields or more; `docs/choices.md`, "A causal decomposition").
-    fn push_causal(&mut self, fields: &FlowVolume, camera: &FlowVolume) -> Result<StreamUpdate, Error> {
+    fn push_causal(&mut self, compensated: &FlowVolume) -> Result<StreamUpdate, Error> {
         let cfg = self.pipeline.config();
-        let (_, h, w) = fields.dim();
+        let (n, h, w) = compensated.dim();
         if self.causal.is_none() {
             self.causal = Some(decompose::CausalDecomposer::new(
                 cfg.decompose.causal,
@@ -469,17 +469,12 @@ impl Stream {
             )?);
         }
         let start = self.fields_in;
-        let end = start + fields.len();
+        let end = start + n;
         let (collect, first_frame) = (self.collect, self.first_frame);
         let wanted = |k: usize| collects(collect, first_frame, k);
-        let vc: Vec<Array2<Complex>> = fields
-            .as_complex()
-            .axis_iter(Axis(0))
-            .zip(camera.as_complex().axis_iter(Axis(0)))
-            .map(|(v, m)| &v - &m)
-            .collect();
         let t = Instant::now();
-        let views: Vec<_> = vc.iter().map(|x| x.view()).collect();
+        // `V_c` as the camera stage left it, borrowed; copied only for collected fields.
+        let views: Vec<_> = compensated.as_complex().axis_iter(Axis(0)).collect();
         let texture = (start..end).any(wanted);
         let parts = self.causal.as_mut().expect("planned above").push(&views, texture)?;
         drop(views);
@@ -488,12 +483,11 @@ impl Stream {
         self.time(3, t);
         let rest: Vec<Rest> = parts
             .into_iter()
-            .zip(vc)
             .enumerate()
-            .map(|(k, (p, vc))| Rest {
+            .map(|(k, p)| Rest {
                 field: start + k,
                 on: p.cartoon,
-                stages: wanted(start + k).then_some((vc, p.texture)),
+                stages: wanted(start + k).then(|| (compensated.plane(k).to_owned(), p.texture)),
                 outlier: false,
             })
             .collect();

@@ -376,7 +376,8 @@ fn decompose<'py>(
 ///     score, image_vx, image_vy, camera_vx, camera_vy``) instead of a list of dicts.
 /// **params
 ///     The keys of ``[detect]``: ``k``, ``window`` (w), ``open_radius``, ``close_radius``,
-///     ``min_area``, ``grow_k``, ``statistics``, ``integrate``.
+///     ``min_area``, ``grow_k``, ``statistics``, ``integrate``, ``integration``
+///     (``"centred"`` or ``"trailing"``), and the rest of ``[detect]``.
 ///
 /// Returns
 /// -------

@@ -276,7 +276,7 @@ impl Detector {
 
     /// The magnitudes field `i` of `flows` is detected on: `|Ṽ_i|`, or with
     /// [`DetectParams::integrate`] `= n > 1` the magnitude of the mean of the `n` fields
-    /// centred on `i` (those inside the clip).
+    /// that [`DetectParams::span`] pools for `i` (those inside the clip).
     pub fn field_magnitude(&self, flows: &FlowVolume, i: usize) -> Array2<f32> {
         self.view_magnitude(flows.as_complex().view(), i)
     }
@@ -290,22 +290,22 @@ impl Detector {
     }
 
     /// With [`DetectParams::integrate`] `= n > 1`, the mean of the `n` fields of `volume`
-    /// centred on field `i` (those inside the clip); `None` without integration.
+    /// that [`DetectParams::span`] pools for field `i` (those inside the clip); `None`
+    /// without integration.
     fn field_mean(&self, volume: ArrayView3<'_, Complex>, i: usize) -> Option<Array2<Complex>> {
-        let half = self.params.integrate / 2;
         let len = volume.len_of(Axis(0));
-        if half == 0 || len < 2 {
+        if self.params.integrate < 2 || len < 2 {
             return None;
         }
-        let (lo, hi) = (i.saturating_sub(half), (i + half).min(len - 1));
+        let (lo, hi) = self.params.span(i, len - 1);
         Some(mean_of((lo..=hi).map(|j| volume.index_axis(Axis(0), j))))
     }
 
     /// The magnitudes of one field detection runs on, from the fields its integration pools
-    /// (`planes`: the field alone, or the `integrate` fields centred on it that exist, in
+    /// (`planes`: the field alone, or the fields [`DetectParams::span`] pools for it, in
     /// order), as [`Detector::field_magnitude`] makes them.
     pub(super) fn magnitude_of(&self, planes: &[ArrayView2<'_, Complex>], centre: usize) -> Array2<f32> {
-        if self.params.integrate / 2 == 0 || planes.len() < 2 {
+        if self.params.integrate < 2 || planes.len() < 2 {
             return planes[centre].mapv(|z| z.norm());
         }
         mean_of(planes.iter().cloned()).mapv(|z| z.norm())

@@ -387,6 +387,67 @@ fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
     assert!(Detector::new(even).unwrap_err().to_string().contains("integrate = 4"));
 }
 
+#[test]
+fn trailing_integration_is_causal_and_finds_the_weak_object() {
+    use crate::detect::Integration;
+    // As in the centred test above, the mean of 5 fields (trailing: fields i − 4 … i) leaves
+    // ±1/5 of the flickering noise and the object's 1 px: found in every field from field 5
+    // on (field 4's threshold pools fields 0–4, and fields 0 and 2, means of one and three
+    // fields, hold more of the noise: 1.2 px, above the object). The square moves 1/2 px
+    // per field, so the mean of the last 5 fields lags it by about 1 px: its centroid within
+    // 3 px of the square's centre, as in the centred test.
+    let t = 12;
+    let vol = flickering(t);
+    let params = DetectParams {
+        integrate: 5,
+        integration: Integration::Trailing,
+        ..per_field()
+    };
+    assert_eq!(params.delay(), 0);
+    let det = Detector::new(params).unwrap();
+    let whole = det.detect_flows(&vol).unwrap();
+    for i in 5..t {
+        let here: Vec<&Detection> = whole.detections.iter().filter(|d| d.frame == i).collect();
+        assert_eq!(here.len(), 1, "field {i}: {here:#?}");
+        let cx = 20.0 + (i / 2) as f64 + 6.0;
+        assert!(
+            (here[0].centroid.0 - cx).abs() < 3.0 && (here[0].centroid.1 - 32.0).abs() < 3.0,
+            "{:?}",
+            here[0]
+        );
+    }
+    // Causal: field i's detections and threshold are the same when the clip ends at field i
+    // (exactly: the same sums over the same fields).
+    for end in [4, 8] {
+        let part = FlowVolume::from_complex(vol.as_complex().slice(ndarray::s![..=end, .., ..]).to_owned());
+        let cut = det.detect_flows(&part).unwrap();
+        let at = |d: &VolumeDetections| -> Vec<Detection> {
+            d.detections.iter().filter(|x| x.frame == end).cloned().collect()
+        };
+        assert_eq!(at(&cut), at(&whole), "field {end}");
+        assert_eq!(cut.thresholds[end], whole.thresholds[end]);
+    }
+    // Centred integration of the same fields is not causal: field 3 pools fields 1 … 5, and
+    // the clip cut at field 3 changes it.
+    let centred = Detector::new(DetectParams {
+        integrate: 5,
+        ..per_field()
+    })
+    .unwrap();
+    let part = FlowVolume::from_complex(vol.as_complex().slice(ndarray::s![..=3, .., ..]).to_owned());
+    assert_ne!(
+        centred.detect_flows(&part).unwrap().thresholds[3],
+        centred.detect_flows(&vol).unwrap().thresholds[3]
+    );
+    // An integration length of 0 is refused whatever the window.
+    let none = DetectParams {
+        integrate: 0,
+        integration: Integration::Trailing,
+        ..per_field()
+    };
+    assert!(Detector::new(none).unwrap_err().to_string().contains("integrate = 0"));
+}
+
 /// `t` fields of faint noise (each component in ±0.25 px/frame) with an 8 × 8 square of flow
 /// (3, 0) px/frame at rows 28–35 that moves 3 px to the right per field (from col 10), and the
 /// same volume as the optical flow (the camera flow zero), for region flows.

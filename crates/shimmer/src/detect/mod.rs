@@ -97,8 +97,14 @@ pub struct DetectParams {
     /// refinement": tune mean F1 0.548 with 1, 0.757 with 15; without refinement 15 scores
     /// 0.778 but lets 0.92 track boxes per frame through on the still airport clip, and
     /// smears boxes: MOTA 0.07 against 0.30). A field's detections wait for the `integrate/2`
-    /// fields after it.
+    /// fields after it ([`DetectParams::integration`] `= "trailing"` waits for none).
     pub integrate: usize,
+    /// Which fields [`DetectParams::integrate`] pools for field `i` (ours, issue 16):
+    /// `centred`, `i − n/2 … i + n/2` (the default; `n` odd), or `trailing`, `i − n + 1 … i`,
+    /// the field and those before it, so that a stream's detections wait for no later field
+    /// (an object moving `s` px per field then lags its integrated region by about `s·n/2`
+    /// px; [`DetectParams::refine`] gives a strong object its own field's region back).
+    pub integration: Integration,
     /// Refinement of integrated regions (ours, issue 14), with `integrate > 1`: each field is
     /// also thresholded on its own magnitude `|Ṽ_i|` (its own `𝔐_i + k·σ_i`, the same
     /// cleaning, regions of at least `min_area` pixels); those of its own regions that touch
@@ -160,6 +166,7 @@ impl Default for DetectParams {
             grow_k: 3.0,
             statistics: Statistics::Robust,
             integrate: 15,
+            integration: Integration::Centred,
             refine: true,
             split_coherence: 0.0,
             group_difference: 2.0,
@@ -214,7 +221,10 @@ impl DetectParams {
         if self.min_area == 0 {
             return bad("min_area", "0".into(), "must be at least 1".into());
         }
-        if self.integrate.is_multiple_of(2) {
+        if self.integrate == 0 {
+            return bad("integrate", "0".into(), "must be at least 1 (1 for none)".into());
+        }
+        if self.integration == Integration::Centred && self.integrate.is_multiple_of(2) {
             return bad(
                 "integrate",
                 self.integrate.to_string(),
@@ -223,6 +233,36 @@ impl DetectParams {
         }
         Ok(())
     }
+
+    /// Fields a field's detections wait for after it arrives: `integrate / 2` centred, none
+    /// trailing.
+    pub fn delay(&self) -> usize {
+        match self.integration {
+            Integration::Centred => self.integrate / 2,
+            Integration::Trailing => 0,
+        }
+    }
+
+    /// The first and last field that field `i`'s integration pools, of fields `0 ..= last`
+    /// ([`DetectParams::integration`]; `(i, i)` without integration).
+    pub fn span(&self, i: usize, last: usize) -> (usize, usize) {
+        let n = self.integrate.max(1);
+        match self.integration {
+            Integration::Centred => (i.saturating_sub(n / 2), (i + n / 2).min(last)),
+            Integration::Trailing => (i.saturating_sub(n - 1), i.min(last)),
+        }
+    }
+}
+
+/// Which fields temporal integration pools ([`DetectParams::integration`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integration {
+    /// The `integrate` fields centred on the field (fewer at the clip's ends).
+    #[default]
+    Centred,
+    /// The field and the `integrate − 1` before it (fewer at the clip's start): causal.
+    Trailing,
 }
 
 /// Errors of the `detect` module; each `Display` text is one line.

@@ -5,8 +5,10 @@
 //! Field `i`'s threshold pools the magnitudes of fields `i − w + 1 … i` (the past), and with
 //! [`DetectParams::integrate`] `= n` its magnitude is that of the mean of fields
 //! `i − n/2 … i + n/2`; so field `i` is final once field `i + n/2` has arrived (or the stream
-//! has ended), a delay of `n/2` fields (none without integration). The detector keeps the last
-//! `n` fields and the last `w` fields' magnitudes: its memory does not grow with the stream.
+//! has ended), a delay of `n/2` fields (none without integration, and none with trailing
+//! integration, [`DetectParams::integration`], which pools `i − n + 1 … i`). The detector
+//! keeps the last `n` fields and the last `w` fields' magnitudes: its memory does not grow
+//! with the stream.
 
 use std::collections::VecDeque;
 
@@ -131,9 +133,10 @@ impl OnlineDetector {
             + self.past_own.len()
     }
 
-    /// Fields a field waits for after it arrives: `integrate / 2`.
+    /// Fields a field waits for after it arrives: `integrate / 2`, none with trailing
+    /// integration ([`DetectParams::delay`]).
     pub fn delay(&self) -> usize {
-        self.detector.params().integrate / 2
+        self.detector.params().delay()
     }
 
     /// Adds the next fields and returns those that became final, in order.
@@ -161,15 +164,15 @@ impl OnlineDetector {
         if ready <= first {
             return Ok(Vec::new());
         }
-        let half = self.delay();
+        let delay = self.delay();
         let params = self.detector.params().clone();
         let held: Vec<&StreamField> = self.held.iter().collect();
         let at = |i: usize| held[i - self.held_from];
-        // The fields that field `i`'s integration pools: those of `i − half ..= i + half`
-        // that exist (the stream's end counts as the clip's end).
+        // The fields that field `i`'s integration pools, of those that exist (the stream's
+        // end counts as the clip's end).
         let last = self.pushed - 1;
-        let span = |i: usize| (i.saturating_sub(half), (i + half).min(last));
-        debug_assert!(ended || (first..ready).all(|i| i + half <= last));
+        let span = |i: usize| params.span(i, last);
+        debug_assert!(ended || (first..ready).all(|i| i + delay <= last));
         let magnitudes: Vec<Array2<f32>> = (first..ready)
             .into_par_iter()
             .map(|i| {
@@ -203,7 +206,7 @@ impl OnlineDetector {
                 // Region flows over the same fields as the magnitudes: with integration, the
                 // windowed means of the optical and camera flows.
                 let means = field.motion.as_ref().and_then(|_| {
-                    (half > 0 && last >= 1).then(|| {
+                    (params.integrate > 1 && last >= 1).then(|| {
                         let pick = |which: usize| {
                             mean_of((lo..=hi).map(|j| {
                                 let (v, m) = at(j).motion.as_ref().expect("every field has its flows");
@@ -253,7 +256,7 @@ impl OnlineDetector {
             keep_past(&mut self.past_own, m.into_iter().zip(s), params.window);
         }
         self.decided = ready;
-        let keep_from = ready.saturating_sub(half);
+        let keep_from = params.span(ready, usize::MAX).0;
         while self.held_from < keep_from && !self.held.is_empty() {
             self.held.pop_front();
             self.held_from += 1;
@@ -338,12 +341,23 @@ mod tests {
     #[test]
     fn fields_pushed_in_any_batches_give_the_whole_volumes_detections() {
         let (on, v, m) = volumes(17);
-        for (integrate, statistics) in [(1, Statistics::Robust), (5, Statistics::Robust), (3, Statistics::Paper)] {
+        use super::super::Integration::{Centred, Trailing};
+        for (integrate, statistics, integration) in [
+            (1, Statistics::Robust, Centred),
+            (5, Statistics::Robust, Centred),
+            (3, Statistics::Paper, Centred),
+            (5, Statistics::Robust, Trailing),
+            (4, Statistics::Paper, Trailing),
+        ] {
             let params = DetectParams {
                 integrate,
                 statistics,
+                integration,
                 ..DetectParams::default()
             };
+            // Centred integration waits for the `integrate / 2` fields after a field; trailing
+            // waits for none.
+            let delay = if integration == Centred { integrate / 2 } else { 0 };
             let whole = Detector::new(params.clone())
                 .unwrap()
                 .detect_flows_with(&on, Some(MotionVolumes { image: &v, camera: &m }))
@@ -361,17 +375,21 @@ mod tests {
                 for chunk in fields.chunks(batch) {
                     pushed += chunk.len();
                     let out = det.push(chunk.to_vec()).unwrap();
-                    // Every field is final `integrate / 2` fields after it arrives, not later.
-                    assert_eq!(got.len() + out.len(), pushed.saturating_sub(integrate / 2));
+                    // Every field is final `delay` fields after it arrives, not later.
+                    assert_eq!(got.len() + out.len(), pushed.saturating_sub(delay));
+                    // What it holds between pushes: at most `integrate − 1` fields (3 planes
+                    // each) for the integration and `w − 1` magnitudes of each scale.
+                    assert!(det.planes_held() <= 3 * (integrate - 1) + 2 * (params.window - 1));
                     got.extend(out);
                 }
                 got.extend(det.finish().unwrap());
                 assert_eq!(got.len(), on.len());
                 // Bit for bit: the same sums in the same order.
                 let dets: Vec<Detection> = got.iter().flat_map(|f| f.detections.clone()).collect();
-                assert_eq!(dets, whole.detections, "integrate {integrate}, batch {batch}");
+                let what = format!("integrate {integrate} {integration:?}, batch {batch}");
+                assert_eq!(dets, whole.detections, "{what}");
                 let th: Vec<Threshold> = got.iter().map(|f| f.threshold).collect();
-                assert_eq!(th, whole.thresholds, "integrate {integrate}, batch {batch}");
+                assert_eq!(th, whole.thresholds, "{what}");
                 assert!(!dets.is_empty());
             }
         }

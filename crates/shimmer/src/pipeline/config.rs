@@ -211,8 +211,11 @@ impl PipelineConfig {
     /// of 15 px, and its variational refinement smooths them away), the Gaussian camera
     /// model, the causal decomposition ([`crate::decompose::causal`], 8 fields of history),
     /// detection with a temporal integration of 5 fields (each field final 2 fields after it
-    /// arrives), and tracks confirmed after 5 hits rather than 3 (DIS's errors make more
-    /// short false tracks). Everything else is the default's.
+    /// arrives), tracks confirmed after 5 hits rather than 3 (DIS's errors make more short
+    /// false tracks), and a stricter motion check, `filter.straightness = 0.85` rather than
+    /// 0.75 (DIS's errors on a still scene wander: on the tune split's still airport clip
+    /// this removes the last false tracks, 0.43 → 0 boxes per frame, at no cost in F1).
+    /// Everything else is the default's.
     pub fn realtime() -> Self {
         let mut cfg = PipelineConfig::default();
         cfg.flow.method = crate::flow::FlowMethod::Dis;
@@ -223,6 +226,7 @@ impl PipelineConfig {
         cfg.decompose.transform = TransformChoice::Causal;
         cfg.detect.integrate = 5;
         cfg.track.min_hits = 5;
+        cfg.filter.straightness = 0.85;
         cfg
     }
 }

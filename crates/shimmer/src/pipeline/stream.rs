@@ -16,13 +16,16 @@
 //!    is shorter: then its one window is the whole clip, and the result is the whole-clip
 //!    pipeline's.
 //! 5. **Detection** ([`crate::detect::OnlineDetector`]): causal (the past `w` fields), plus
-//!    `integrate / 2` fields ahead with temporal integration.
+//!    `integrate / 2` fields ahead with centred temporal integration (none with trailing,
+//!    [`crate::detect::DetectParams::integration`]).
 //! 6. **Tracking** ([`crate::track::Tracker`]) is online, and 7. the **motion check**
 //!    ([`crate::track::OnlineFilter`]) keeps a track as soon as its evidence suffices
 //!    ([`crate::track::FilterParams::accept_travel`]) and decides the others when they end.
 //!
-//! A field's detections are final `W − O/2 + integrate/2` fields after it arrives at most
-//! (the rest of its window, then the integration); a track's states once it is kept.
+//! A field's detections are final `W − O/2 + d` fields after it arrives at most (the rest of
+//! its window, then the integration's delay `d`, [`crate::detect::DetectParams::delay`]); a
+//! track's states once it is kept. The causal decomposition has no windows: its fields wait
+//! for `d` fields only.
 //! Memory holds about `W` fields of every stage, whatever the stream's length.
 //!
 //! [`Stream::checkpoint`] takes the stream's state after a window, and [`Pipeline::resume`]

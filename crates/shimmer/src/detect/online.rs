@@ -16,7 +16,7 @@ use ndarray::{Array2, ArrayView2};
 use rayon::prelude::*;
 
 use super::detector::{mean_of, Scale};
-use super::threshold::{pooled_threshold, robust_pooled_threshold, FieldStats, Statistics, Threshold};
+use super::threshold::{pooled_threshold, robust_pooled_threshold_with, Buckets, FieldStats, Statistics, Threshold};
 use super::{DetectParams, Detector, Error};
 use crate::core::{Complex, Detection};
 
@@ -55,6 +55,10 @@ pub struct OnlineDetector {
     /// The same for the fields' own magnitudes `|Ṽ_i|`, with refinement
     /// ([`DetectParams::refine`]); empty without.
     past_own: VecDeque<(Array2<f32>, FieldStats)>,
+    /// With robust statistics, the [`Buckets`] of `past` and of `past_own`, in the same order
+    /// (made once per field; not in a checkpoint, made again from the magnitudes).
+    past_buckets: VecDeque<Buckets>,
+    past_own_buckets: VecDeque<Buckets>,
     /// Fields pushed so far.
     pushed: usize,
     /// Fields decided so far.
@@ -85,6 +89,8 @@ impl OnlineDetector {
         det.held_from = Bin::get(d)?;
         det.past = Bin::get(d)?;
         det.past_own = Bin::get(d)?;
+        det.past_buckets = det.buckets_of(&det.past).into();
+        det.past_own_buckets = det.buckets_of(&det.past_own).into();
         det.pushed = Bin::get(d)?;
         det.decided = Bin::get(d)?;
         if det.held_from + det.held.len() != det.pushed || det.decided > det.pushed {
@@ -116,6 +122,8 @@ impl OnlineDetector {
             held_from: 0,
             past: VecDeque::new(),
             past_own: VecDeque::new(),
+            past_buckets: VecDeque::new(),
+            past_own_buckets: VecDeque::new(),
             pushed: 0,
             decided: 0,
         })
@@ -182,7 +190,13 @@ impl OnlineDetector {
             })
             .collect();
         let stats = field_stats(&magnitudes, first)?;
-        let thresholds = pool_thresholds(&self.past, &magnitudes, &stats, &params);
+        let buckets = self.buckets_of(&magnitudes);
+        let thresholds = pool_thresholds(
+            (&self.past, &self.past_buckets),
+            (&magnitudes, &buckets),
+            &stats,
+            &params,
+        );
         // With refinement, the fields' own magnitudes and thresholds too.
         let own: Option<(Vec<Array2<f32>>, Vec<FieldStats>)> = if self.detector.refines() {
             let mags: Vec<Array2<f32>> = (first..ready)
@@ -194,9 +208,11 @@ impl OnlineDetector {
         } else {
             None
         };
+        let own_buckets = own.as_ref().map(|(m, _)| self.buckets_of(m));
         let own_thresholds = own
             .as_ref()
-            .map(|(m, s)| pool_thresholds(&self.past_own, m, s, &params));
+            .zip(own_buckets.as_ref())
+            .map(|((m, s), b)| pool_thresholds((&self.past_own, &self.past_own_buckets), (m, b), s, &params));
         let out = (first..ready)
             .into_par_iter()
             .map(|i| {
@@ -252,8 +268,14 @@ impl OnlineDetector {
         // Keep the last `w − 1` magnitudes for the thresholds to come, and the fields that a
         // later field's integration still pools.
         keep_past(&mut self.past, magnitudes.into_iter().zip(stats), params.window);
+        keep_past(&mut self.past_buckets, buckets, params.window);
         if let Some((m, s)) = own {
             keep_past(&mut self.past_own, m.into_iter().zip(s), params.window);
+            keep_past(
+                &mut self.past_own_buckets,
+                own_buckets.unwrap_or_default(),
+                params.window,
+            );
         }
         self.decided = ready;
         let keep_from = params.span(ready, usize::MAX).0;
@@ -266,39 +288,50 @@ impl OnlineDetector {
 }
 
 /// The thresholds of fields in order: each pools the `w − 1` fields before it, those of
-/// `past` first.
+/// `past` first (with robust statistics, each field's [`Buckets`] beside it: `past.1` and
+/// `new.1` in the order of `past.0` and `new.0`).
 fn pool_thresholds(
-    past: &VecDeque<(Array2<f32>, FieldStats)>,
-    magnitudes: &[Array2<f32>],
+    past: (&VecDeque<(Array2<f32>, FieldStats)>, &VecDeque<Buckets>),
+    new: (&[Array2<f32>], &[Buckets]),
     stats: &[FieldStats],
     params: &DetectParams,
 ) -> Vec<Threshold> {
-    let mut pool: Vec<(ArrayView2<'_, f32>, FieldStats)> = past.iter().map(|(m, s)| (m.view(), *s)).collect();
-    pool.extend(magnitudes.iter().zip(stats).map(|(m, s)| (m.view(), *s)));
+    let mut pool: Vec<(ArrayView2<'_, f32>, FieldStats)> = past.0.iter().map(|(m, s)| (m.view(), *s)).collect();
+    pool.extend(new.0.iter().zip(stats).map(|(m, s)| (m.view(), *s)));
+    let buckets: Vec<&Buckets> = past.1.iter().chain(new.1).collect();
     // Field k of the batch is pool entry `past.len() + k`; each threshold on its own thread.
-    (past.len()..pool.len())
+    (past.0.len()..pool.len())
         .into_par_iter()
         .map(|end| {
             let from = (end + 1).saturating_sub(params.window);
             let (mags, sts): (Vec<_>, Vec<_>) = pool[from..=end].iter().cloned().unzip();
             match params.statistics {
                 Statistics::Paper => pooled_threshold(&sts, params.k),
-                Statistics::Robust => robust_pooled_threshold(&mags, &sts, params.k),
+                Statistics::Robust => robust_pooled_threshold_with(&mags, &buckets[from..=end], &sts, params.k),
             }
         })
         .collect()
 }
 
-/// Keeps the last `w − 1` magnitudes for the thresholds to come.
-fn keep_past(
-    past: &mut VecDeque<(Array2<f32>, FieldStats)>,
-    new: impl Iterator<Item = (Array2<f32>, FieldStats)>,
-    window: usize,
-) {
+/// Keeps the last `w − 1` entries for the thresholds to come.
+fn keep_past<T>(past: &mut VecDeque<T>, new: impl IntoIterator<Item = T>, window: usize) {
     for entry in new {
         past.push_back(entry);
         if past.len() > window.saturating_sub(1) {
             past.pop_front();
+        }
+    }
+}
+
+impl OnlineDetector {
+    /// The [`Buckets`] of each of `magnitudes` with robust statistics; none with the paper's.
+    fn buckets_of<'a, M>(&self, magnitudes: impl IntoParallelIterator<Item = &'a M>) -> Vec<Buckets>
+    where
+        M: MagnitudePlane + 'a,
+    {
+        match self.detector.params().statistics {
+            Statistics::Robust => magnitudes.into_par_iter().map(|m| Buckets::of(m.plane())).collect(),
+            Statistics::Paper => Vec::new(),
         }
     }
 }
@@ -310,6 +343,23 @@ fn field_stats(magnitudes: &[Array2<f32>], first: usize) -> Result<Vec<FieldStat
         .zip(first..first + magnitudes.len())
         .map(|(m, i)| FieldStats::of(i, m.view()))
         .collect()
+}
+
+/// A field's magnitudes, alone or with their summary (what [`OnlineDetector`] holds).
+trait MagnitudePlane: Sync {
+    fn plane(&self) -> ArrayView2<'_, f32>;
+}
+
+impl MagnitudePlane for Array2<f32> {
+    fn plane(&self) -> ArrayView2<'_, f32> {
+        self.view()
+    }
+}
+
+impl MagnitudePlane for (Array2<f32>, FieldStats) {
+    fn plane(&self) -> ArrayView2<'_, f32> {
+        self.0.view()
+    }
 }
 
 #[cfg(test)]

@@ -122,34 +122,158 @@ pub enum Statistics {
 /// (`1 / Φ⁻¹(3/4)`).
 pub const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 
-/// Buckets of [`kth_smallest`]: the top 16 bits of an `f32` (sign, exponent and the first 7
+/// Buckets of the selections: the top 16 bits of an `f32` (sign, exponent and the first 7
 /// bits of the mantissa).
 const BUCKETS: usize = 1 << 16;
 
-/// The `k`-th smallest (0-based) of the non-negative finite values that `values` yields
-/// (called twice: it must yield the same values each time), exactly what
-/// `select_nth_unstable_by(k, f32::total_cmp)` finds on them, without holding them: the bits
-/// of a non-negative `f32` order as the numbers do, so one pass counts the values per bucket
-/// of their top 16 bits, and a second keeps only the bucket holding the `k`-th (about
-/// 1/128 of an octave of magnitudes), where a selection finishes.
-fn kth_smallest<I: Iterator<Item = f32>>(values: impl Fn() -> I, k: usize) -> f32 {
-    let mut counts = vec![0u32; BUCKETS];
-    for x in values() {
-        // Non-negative and finite, and not −0.0 (its sign bit would sort it last).
-        debug_assert!(x.to_bits() >> 31 == 0 && x.is_finite());
-        counts[(x.to_bits() >> 16) as usize] += 1;
+/// The bucket of a non-negative finite `f32`: its bits order as the numbers do.
+fn bucket_of(x: f32) -> usize {
+    // Non-negative and finite, and not −0.0 (its sign bit would sort it last).
+    debug_assert!(x.to_bits() >> 31 == 0 && x.is_finite());
+    (x.to_bits() >> 16) as usize
+}
+
+/// The smallest and the largest `f32` of bucket `b`.
+fn bucket_range(b: usize) -> (f32, f32) {
+    let lo = (b as u32) << 16;
+    (f32::from_bits(lo), f32::from_bits(lo | 0xFFFF))
+}
+
+/// Counts of a field's magnitudes per bucket of their top 16 bits: what the robust
+/// statistics' selections start from, made once per field and summed over the fields a
+/// threshold pools (a stream keeps them with the past magnitudes).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Buckets(Vec<u32>);
+
+impl Buckets {
+    /// The counts of `magnitudes` (non-negative and finite).
+    pub(crate) fn of(magnitudes: ndarray::ArrayView2<'_, f32>) -> Self {
+        let mut counts = vec![0u32; BUCKETS];
+        for_each(&[magnitudes], |x| counts[bucket_of(x)] += 1);
+        Buckets(counts)
     }
+
+    /// The counts of several fields together.
+    fn sum<'a>(all: impl IntoIterator<Item = &'a Buckets>) -> Vec<usize> {
+        let mut counts = vec![0usize; BUCKETS];
+        for b in all {
+            for (c, &x) in counts.iter_mut().zip(&b.0) {
+                *c += x as usize;
+            }
+        }
+        counts
+    }
+}
+
+/// Calls `f` on every value of `magnitudes`, in order (contiguous planes as slices).
+fn for_each(magnitudes: &[ndarray::ArrayView2<'_, f32>], mut f: impl FnMut(f32)) {
+    for m in magnitudes {
+        match m.as_slice() {
+            Some(s) => s.iter().for_each(|&x| f(x)),
+            None => m.iter().for_each(|&x| f(x)),
+        }
+    }
+}
+
+/// The `k`-th smallest (0-based) of the pooled `magnitudes` (non-negative and finite), whose
+/// bucket counts are `counts`, exactly what `select_nth_unstable_by(k, f32::total_cmp)` finds
+/// on them: the counts give the bucket that holds it, and one pass keeps that bucket's values
+/// (about 1/128 of an octave of magnitudes), where a selection finishes.
+fn kth_smallest(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], k: usize) -> f32 {
     let mut below = 0usize;
     let mut bucket = 0;
     for (b, &c) in counts.iter().enumerate() {
-        if below + c as usize > k {
-            bucket = b as u32;
+        if below + c > k {
+            bucket = b;
             break;
         }
-        below += c as usize;
+        below += c;
     }
-    let mut inside: Vec<f32> = values().filter(|x| x.to_bits() >> 16 == bucket).collect();
+    let mut inside = Vec::new();
+    for_each(magnitudes, |x| {
+        if bucket_of(x) == bucket {
+            inside.push(x);
+        }
+    });
     *inside.select_nth_unstable_by(k - below, f32::total_cmp).1
+}
+
+/// The `k`-th smallest (0-based) of the distances `|x − m|` (computed in `f32`) of the pooled
+/// `magnitudes` to `m`, one of them, whose bucket counts are `counts`: exactly what
+/// `select_nth_unstable_by(k, f32::total_cmp)` finds on the distances, in one pass.
+///
+/// For a fixed `m`, `x ↦ |x − m|` rounded is non-decreasing above `m` and non-increasing
+/// below it, so a bucket's distances lie between those of its two ends (from 0 for the
+/// bucket holding `m`). Taking the buckets in the order of their smallest distance, the
+/// first at which the count reaches `k + 1` gives a bound `a` that the `k`-th distance
+/// cannot lie below; in the order of their largest distance, a bound `b` it cannot lie
+/// above. One pass counts the distances below `a` and keeps those in `[a, b]` (a few buckets
+/// on each side of the median), where a selection finishes.
+fn kth_distance(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], m: f32, k: usize) -> f32 {
+    let (Some(first), Some(last)) = (counts.iter().position(|&c| c > 0), counts.iter().rposition(|&c| c > 0)) else {
+        unreachable!("called on at least k + 1 values");
+    };
+    let home = bucket_of(m);
+    // Each non-empty bucket's range of distances, in increasing order of its bounds on each
+    // side of the median's bucket: above it, buckets in increasing order; below it, in
+    // decreasing order.
+    let span = |b: usize| -> (f32, f32) {
+        let (lo, hi) = bucket_range(b);
+        match b.cmp(&home) {
+            std::cmp::Ordering::Greater => ((lo - m).abs(), (hi - m).abs()),
+            std::cmp::Ordering::Less => ((hi - m).abs(), (lo - m).abs()),
+            std::cmp::Ordering::Equal => (0.0, (hi - m).abs().max((lo - m).abs())),
+        }
+    };
+    let above: Vec<usize> = (home + 1..=last).filter(|&b| counts[b] > 0).collect();
+    let below: Vec<usize> = (first..home).rev().filter(|&b| counts[b] > 0).collect();
+    // The smallest bound `pick` (of the two ends, by `end`) at which the buckets whose bound
+    // is at most it hold k + 1 values: a merge of the two sides' sorted bounds (and the
+    // median's bucket, whose bounds are not ordered with the others' by construction).
+    let first_reaching = |end: fn((f32, f32)) -> f32| -> f32 {
+        let mut order: Vec<(f32, usize)> = Vec::with_capacity(above.len() + below.len() + 1);
+        let (mut i, mut j) = (0, 0);
+        while i < above.len() || j < below.len() {
+            let take_above = match (above.get(i), below.get(j)) {
+                (Some(&a), Some(&b)) => end(span(a)) <= end(span(b)),
+                (Some(_), None) => true,
+                _ => false,
+            };
+            if take_above {
+                order.push((end(span(above[i])), counts[above[i]]));
+                i += 1;
+            } else {
+                order.push((end(span(below[j])), counts[below[j]]));
+                j += 1;
+            }
+        }
+        if counts[home] > 0 {
+            let d = end(span(home));
+            let at = order.partition_point(|&(x, _)| x <= d);
+            order.insert(at, (d, counts[home]));
+        }
+        let mut total = 0usize;
+        for (d, c) in order {
+            total += c;
+            if total > k {
+                return d;
+            }
+        }
+        unreachable!("the counts hold at least k + 1 values");
+    };
+    let a = first_reaching(|(lo, _)| lo);
+    let b = first_reaching(|(_, hi)| hi);
+    let mut under = 0usize;
+    let mut inside = Vec::new();
+    for_each(magnitudes, |x| {
+        let d = (x - m).abs();
+        if d < a {
+            under += 1;
+        } else if d <= b {
+            inside.push(d);
+        }
+    });
+    *inside.select_nth_unstable_by(k - under, f32::total_cmp).1
 }
 
 /// Robust thresholds ([`Statistics::Robust`]): field `i` pools the magnitudes of fields
@@ -176,6 +300,18 @@ pub fn robust_thresholds(
 /// The robust threshold of the last of `magnitudes` from the fields it pools (all of them,
 /// oldest first, with their summaries `stats`), as [`robust_thresholds`] computes each one.
 pub fn robust_pooled_threshold(magnitudes: &[ndarray::ArrayView2<'_, f32>], stats: &[FieldStats], k: f64) -> Threshold {
+    let buckets: Vec<Buckets> = magnitudes.iter().map(|m| Buckets::of(m.view())).collect();
+    robust_pooled_threshold_with(magnitudes, &buckets.iter().collect::<Vec<_>>(), stats, k)
+}
+
+/// [`robust_pooled_threshold`] with each field's [`Buckets`] made already.
+pub(crate) fn robust_pooled_threshold_with(
+    magnitudes: &[ndarray::ArrayView2<'_, f32>],
+    buckets: &[&Buckets],
+    stats: &[FieldStats],
+    k: f64,
+) -> Threshold {
+    debug_assert_eq!(magnitudes.len(), buckets.len());
     let n: usize = magnitudes.iter().map(|m| m.len()).sum();
     if n == 0 {
         return Threshold {
@@ -186,9 +322,9 @@ pub fn robust_pooled_threshold(magnitudes: &[ndarray::ArrayView2<'_, f32>], stat
     }
     // The median and the MAD are the ⌊n/2⌋-th smallest (the upper median for even n) of the
     // magnitudes and of their distances to the median.
-    let pooled = || magnitudes.iter().flat_map(|m| m.iter().copied());
-    let med = kth_smallest(pooled, n / 2);
-    let mad = f64::from(kth_smallest(|| pooled().map(|x| (x - med).abs()), n / 2));
+    let counts = Buckets::sum(buckets.iter().copied());
+    let med = kth_smallest(magnitudes, &counts, n / 2);
+    let mad = f64::from(kth_distance(magnitudes, &counts, med, n / 2));
     let std = if mad > 0.0 {
         MAD_TO_SIGMA * mad
     } else {
@@ -251,6 +387,36 @@ mod tests {
         }
     }
 
+    proptest! {
+        #[test]
+        fn robust_thresholds_equal_a_full_selection(
+            planes in 1usize..4, h in 1usize..9, w in 1usize..9, spread in 0i32..30,
+            values in proptest::collection::vec((0.0f32..1.0, 0i32..30), 3 * 8 * 8),
+        ) {
+            // Values over up to 30 octaves (many buckets) or one (few, with ties); the last
+            // plane is a transposed, non-contiguous view. The median and the MAD must be the
+            // very values a full selection finds.
+            let vals: Vec<f32> = values.iter().map(|&(x, e)| x * 2f32.powi(e % (spread + 1) - 10)).collect();
+            let owned: Vec<Array2<f32>> = (0..planes)
+                .map(|p| Array2::from_shape_fn((h, w), |(r, c)| vals[(p * 8 + r) * 8 + c]))
+                .collect();
+            let mut views: Vec<ndarray::ArrayView2<'_, f32>> = owned.iter().map(|a| a.view()).collect();
+            let last = views.len() - 1;
+            views[last] = owned[last].t();
+            let stats: Vec<FieldStats> = views.iter().map(|v| FieldStats::of(0, v.view()).unwrap()).collect();
+            let got = robust_pooled_threshold(&views, &stats, 5.0);
+            let mut all: Vec<f32> = views.iter().flat_map(|v| v.iter().copied()).collect();
+            let n = all.len();
+            let med = *all.select_nth_unstable_by(n / 2, f32::total_cmp).1;
+            let mut dev: Vec<f32> = all.iter().map(|x| (x - med).abs()).collect();
+            let mad = *dev.select_nth_unstable_by(n / 2, f32::total_cmp).1;
+            prop_assert_eq!(got.mean, f64::from(med));
+            if mad > 0.0 {
+                prop_assert_eq!(got.std, MAD_TO_SIGMA * f64::from(mad));
+            }
+        }
+    }
+
     #[test]
     fn the_bucketed_selection_finds_what_a_full_selection_finds() {
         // Exact equality: both return one of the values. Values with many ties, values
@@ -284,7 +450,22 @@ mod tests {
             for k in ranks {
                 let mut sorted = v.clone();
                 let want = *sorted.select_nth_unstable_by(k, f32::total_cmp).1;
-                assert_eq!(kth_smallest(|| v.iter().copied(), k), want, "k = {k} of {}", v.len());
+                let plane = ndarray::ArrayView2::from_shape((1, v.len()), &v).unwrap();
+                let counts = Buckets::sum([&Buckets::of(plane)]);
+                assert_eq!(kth_smallest(&[plane], &counts, k), want, "k = {k} of {}", v.len());
+                // The k-th distance to each of a few centres: values of the set (as the median
+                // always is) and one that need not be.
+                let top = *v.iter().max_by(|a, b| a.total_cmp(b)).unwrap();
+                for m in [v[0], v[v.len() / 2], want, top, want * 1.37 + 1e-3] {
+                    let mut d: Vec<f32> = v.iter().map(|x| (x - m).abs()).collect();
+                    let want = *d.select_nth_unstable_by(k, f32::total_cmp).1;
+                    assert_eq!(
+                        kth_distance(&[plane], &counts, m, k),
+                        want,
+                        "k = {k} of {}, m = {m}",
+                        v.len()
+                    );
+                }
             }
         }
     }

@@ -345,6 +345,21 @@ fn flickering(t: usize) -> FlowVolume {
     vol
 }
 
+/// One detection in each of `fields`, centred within 3 px of [`flickering`]'s square (its
+/// centre moves 1/2 px per field; integration smears it by a pixel or two).
+fn assert_finds_the_flickering_square(found: &VolumeDetections, fields: std::ops::Range<usize>) {
+    for i in fields {
+        let here: Vec<&Detection> = found.detections.iter().filter(|d| d.frame == i).collect();
+        assert_eq!(here.len(), 1, "field {i}: {here:#?}");
+        let cx = 20.0 + (i / 2) as f64 + 6.0;
+        assert!(
+            (here[0].centroid.0 - cx).abs() < 3.0 && (here[0].centroid.1 - 32.0).abs() < 3.0,
+            "{:?}",
+            here[0]
+        );
+    }
+}
+
 #[test]
 fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
     // Per field the object's |n + 1| ≤ 2.24 px never clears median + 5·1.4826·MAD of the
@@ -369,16 +384,7 @@ fn temporal_integration_finds_a_weak_object_under_flickering_flow() {
         ..per_field()
     };
     let integrated = Detector::new(params).unwrap().detect_flows(&vol).unwrap();
-    for i in 3..t {
-        let here: Vec<&Detection> = integrated.detections.iter().filter(|d| d.frame == i).collect();
-        assert_eq!(here.len(), 1, "field {i}: {here:#?}");
-        let cx = 20.0 + (i / 2) as f64 + 6.0;
-        assert!(
-            (here[0].centroid.0 - cx).abs() < 3.0 && (here[0].centroid.1 - 32.0).abs() < 3.0,
-            "{:?}",
-            here[0]
-        );
-    }
+    assert_finds_the_flickering_square(&integrated, 3..t);
     // An even window has no centre.
     let even = DetectParams {
         integrate: 4,
@@ -406,16 +412,7 @@ fn trailing_integration_is_causal_and_finds_the_weak_object() {
     assert_eq!(params.delay(), 0);
     let det = Detector::new(params).unwrap();
     let whole = det.detect_flows(&vol).unwrap();
-    for i in 5..t {
-        let here: Vec<&Detection> = whole.detections.iter().filter(|d| d.frame == i).collect();
-        assert_eq!(here.len(), 1, "field {i}: {here:#?}");
-        let cx = 20.0 + (i / 2) as f64 + 6.0;
-        assert!(
-            (here[0].centroid.0 - cx).abs() < 3.0 && (here[0].centroid.1 - 32.0).abs() < 3.0,
-            "{:?}",
-            here[0]
-        );
-    }
+    assert_finds_the_flickering_square(&whole, 5..t);
     // Causal: field i's detections and threshold are the same when the clip ends at field i
     // (exactly: the same sums over the same fields).
     for end in [4, 8] {

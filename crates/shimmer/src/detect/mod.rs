@@ -85,13 +85,14 @@ pub struct DetectParams {
     /// deviation, §4.1).
     pub statistics: Statistics,
     /// Temporal integration (ours, issue 14): each field is detected on the magnitude of the
-    /// mean of the `integrate` fields centred on it (fewer at the clip's ends), `|⟨Ṽ⟩_t|`, not
+    /// mean of the `integrate` fields centred on it (fewer at the clip's ends; or ending at
+    /// it, [`DetectParams::integration`]), `|⟨Ṽ⟩_t|`, not
     /// on its own `|Ṽ|`. Turbulence's residual flow changes direction from field to field and
     /// averages out (its sum over `n` fields telescopes to a tilt difference), while an
     /// object's keeps its direction, so weak or slow objects rise above the threshold; an
     /// object moving `s` px per field is smeared by about `s·integrate` px along its path.
     /// Each detection's region flows ([`crate::core::RegionFlow`]) are then measured on the
-    /// same windowed means of the optical and camera flows. Odd, ≥ 1; 1 is the paper's
+    /// same windowed means of the optical and camera flows. ≥ 1, odd when centred; 1 is the paper's
     /// detector. Default 15, chosen on the tune split with [`DetectParams::refine`] and
     /// `filter.travel = 6` (`docs/choices.md`, "Issue 14: temporal integration with
     /// refinement": tune mean F1 0.548 with 1, 0.757 with 15; without refinement 15 scores
@@ -102,8 +103,9 @@ pub struct DetectParams {
     /// Which fields [`DetectParams::integrate`] pools for field `i` (ours, issue 16):
     /// `centred`, `i − n/2 … i + n/2` (the default; `n` odd), or `trailing`, `i − n + 1 … i`,
     /// the field and those before it, so that a stream's detections wait for no later field
-    /// (an object moving `s` px per field then lags its integrated region by about `s·n/2`
-    /// px; [`DetectParams::refine`] gives a strong object its own field's region back).
+    /// (the integrated region of an object moving `s` px per field then lags it by about
+    /// `s·(n − 1)/2` px; [`DetectParams::refine`] gives a strong object its own field's region
+    /// back).
     pub integration: Integration,
     /// Refinement of integrated regions (ours, issue 14), with `integrate > 1`: each field is
     /// also thresholded on its own magnitude `|Ṽ_i|` (its own `𝔐_i + k·σ_i`, the same
@@ -282,6 +284,16 @@ pub enum Error {
     /// A magnitude that is NaN or infinite.
     #[error("detection: flow field {frame} has a non-finite magnitude at row {row}, column {col}")]
     NonFinite {
+        /// The field (0-based).
+        frame: usize,
+        /// Row of the first such pixel.
+        row: usize,
+        /// Column of the first such pixel.
+        col: usize,
+    },
+    /// A magnitude below 0 (given to the detector as magnitudes).
+    #[error("detection: flow field {frame} has a negative magnitude at row {row}, column {col}")]
+    Negative {
         /// The field (0-based).
         frame: usize,
         /// Row of the first such pixel.

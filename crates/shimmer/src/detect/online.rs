@@ -6,9 +6,9 @@
 //! [`DetectParams::integrate`] `= n` its magnitude is that of the mean of fields
 //! `i − n/2 … i + n/2`; so field `i` is final once field `i + n/2` has arrived (or the stream
 //! has ended), a delay of `n/2` fields (none without integration, and none with trailing
-//! integration, [`DetectParams::integration`], which pools `i − n + 1 … i`). The detector
-//! keeps the last `n` fields and the last `w` fields' magnitudes: its memory does not grow
-//! with the stream.
+//! integration, [`DetectParams::integration`], which pools `i − n + 1 … i`). Between pushes
+//! the detector keeps the last `n − 1` fields and the last `w − 1` fields' magnitudes: its
+//! memory does not grow with the stream.
 
 use std::collections::VecDeque;
 
@@ -130,7 +130,7 @@ impl OnlineDetector {
     }
 
     /// Planes held now: each held field's (what detection runs on, and `V`, `M`) and the past
-    /// magnitudes (and, with refinement, the fields' own); at most `integrate` fields and
+    /// magnitudes (and, with refinement, the fields' own); at most `integrate − 1` fields and
     /// `window − 1` magnitudes of each kind between pushes.
     pub fn planes_held(&self) -> usize {
         self.held

@@ -30,6 +30,9 @@ impl FieldStats {
             if !m.is_finite() {
                 return Err(Error::NonFinite { frame, row, col });
             }
+            if m < 0.0 {
+                return Err(Error::Negative { frame, row, col });
+            }
             sum += f64::from(m);
         }
         let n = mag.len() as u64;
@@ -126,11 +129,11 @@ pub const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 /// bits of the mantissa).
 const BUCKETS: usize = 1 << 16;
 
-/// The bucket of a non-negative finite `f32`: its bits order as the numbers do.
+/// The bucket of a non-negative finite `f32` (`−0.0` with `+0.0`): the bits of such values
+/// order as the numbers do.
 fn bucket_of(x: f32) -> usize {
-    // Non-negative and finite, and not −0.0 (its sign bit would sort it last).
-    debug_assert!(x.to_bits() >> 31 == 0 && x.is_finite());
-    (x.to_bits() >> 16) as usize
+    debug_assert!(x >= 0.0 && x.is_finite());
+    ((x.to_bits() & 0x7FFF_FFFF) >> 16) as usize
 }
 
 /// The smallest and the largest `f32` of bucket `b`.
@@ -199,7 +202,7 @@ fn kth_smallest(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], k
 }
 
 /// The `k`-th smallest (0-based) of the distances `|x − m|` (computed in `f32`) of the pooled
-/// `magnitudes` to `m`, one of them, whose bucket counts are `counts`: exactly what
+/// `magnitudes` to any `m ≥ 0`, whose bucket counts are `counts`: exactly what
 /// `select_nth_unstable_by(k, f32::total_cmp)` finds on the distances, in one pass.
 ///
 /// For a fixed `m`, `x ↦ |x − m|` rounded is non-decreasing above `m` and non-increasing
@@ -207,8 +210,9 @@ fn kth_smallest(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], k
 /// bucket holding `m`). Taking the buckets in the order of their smallest distance, the
 /// first at which the count reaches `k + 1` gives a bound `a` that the `k`-th distance
 /// cannot lie below; in the order of their largest distance, a bound `b` it cannot lie
-/// above. One pass counts the distances below `a` and keeps those in `[a, b]` (a few buckets
-/// on each side of the median), where a selection finishes.
+/// above. One pass counts the distances below `a` and keeps those in `[a, b]` (those of the
+/// values in about one bucket on each side, near `m ± ` the rank's distance), where a
+/// selection finishes.
 fn kth_distance(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], m: f32, k: usize) -> f32 {
     let (Some(first), Some(last)) = (counts.iter().position(|&c| c > 0), counts.iter().rposition(|&c| c > 0)) else {
         unreachable!("called on at least k + 1 values");
@@ -299,6 +303,7 @@ pub fn robust_thresholds(
 
 /// The robust threshold of the last of `magnitudes` from the fields it pools (all of them,
 /// oldest first, with their summaries `stats`), as [`robust_thresholds`] computes each one.
+/// Magnitudes are finite and non-negative, as [`FieldStats::of`] checks.
 pub fn robust_pooled_threshold(magnitudes: &[ndarray::ArrayView2<'_, f32>], stats: &[FieldStats], k: f64) -> Threshold {
     let buckets: Vec<Buckets> = magnitudes.iter().map(|m| Buckets::of(m.view())).collect();
     robust_pooled_threshold_with(magnitudes, &buckets.iter().collect::<Vec<_>>(), stats, k)
@@ -487,6 +492,15 @@ mod tests {
             e.to_string(),
             "detection: flow field 7 has a non-finite magnitude at row 0, column 1"
         );
+        let e = FieldStats::of(2, Array2::from_shape_vec((2, 1), vec![0.5, -1.0]).unwrap().view()).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "detection: flow field 2 has a negative magnitude at row 1, column 0"
+        );
+        // −0.0 is a magnitude of 0, not the largest (its sign bit set).
+        let signed = Array2::from_shape_vec((1, 3), vec![-0.0f32, 1.0, 2.0]).unwrap();
+        let s = [FieldStats::of(0, signed.view()).unwrap()];
+        assert_eq!(robust_pooled_threshold(&[signed.view()], &s, 5.0).mean, 1.0);
     }
     #[test]
     fn robust_statistics_ignore_an_object_that_inflates_the_papers() {

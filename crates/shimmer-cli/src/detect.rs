@@ -801,16 +801,13 @@ pub fn run(ctx: &Context, args: Args) -> anyhow::Result<()> {
         false => None,
         true => match crate::resume::plan(&dir, &record, &identity)? {
             crate::resume::Plan::Finished => {
-                let msg = format!(
-                    "{} already holds the finished run of this input and these parameters: nothing to do",
-                    dir.display()
+                summary_line(
+                    args.jsonl.as_deref() == Some(Path::new("-")),
+                    format!(
+                        "{} already holds the finished run of this input and these parameters: nothing to do",
+                        dir.display()
+                    ),
                 );
-                // Standard output, unless it carries the JSON lines (`--jsonl -`).
-                if args.jsonl.as_deref() == Some(Path::new("-")) {
-                    eprintln!("{msg}");
-                } else {
-                    println!("{msg}");
-                }
                 return Ok(());
             }
             crate::resume::Plan::Continue(r) => Some(r),
@@ -955,13 +952,7 @@ fn run_stdin(
 /// on standard error when standard output carries the JSON lines (`--jsonl -`), so that it
 /// holds JSON only.
 fn finish_run(summary: &Summary, eval: Option<&shimmer::metrics::Evaluation>, dir: &Path, jsonl_on_stdout: bool) {
-    let line = |s: String| {
-        if jsonl_on_stdout {
-            eprintln!("{s}");
-        } else {
-            println!("{s}");
-        }
-    };
+    let line = |s: String| summary_line(jsonl_on_stdout, s);
     line(format!(
         "{} track(s), {} detection(s) in {} frame(s)",
         summary.tracks, summary.detections, summary.frames
@@ -981,6 +972,16 @@ fn finish_run(summary: &Summary, eval: Option<&shimmer::metrics::Evaluation>, di
             dir.display()
         );
         std::process::exit(130);
+    }
+}
+
+/// A line of the run's summary: on standard output, or on standard error when standard
+/// output carries the JSON lines (`--jsonl -`).
+fn summary_line(jsonl_on_stdout: bool, line: String) {
+    if jsonl_on_stdout {
+        eprintln!("{line}");
+    } else {
+        println!("{line}");
     }
 }
 

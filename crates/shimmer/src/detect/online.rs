@@ -89,8 +89,8 @@ impl OnlineDetector {
         det.held_from = Bin::get(d)?;
         det.past = Bin::get(d)?;
         det.past_own = Bin::get(d)?;
-        det.past_buckets = det.buckets_of(&det.past).into();
-        det.past_own_buckets = det.buckets_of(&det.past_own).into();
+        det.past_buckets = det.buckets_of(det.past.iter().map(|(m, _)| m.view())).into();
+        det.past_own_buckets = det.buckets_of(det.past_own.iter().map(|(m, _)| m.view())).into();
         det.pushed = Bin::get(d)?;
         det.decided = Bin::get(d)?;
         if det.held_from + det.held.len() != det.pushed || det.decided > det.pushed {
@@ -190,7 +190,7 @@ impl OnlineDetector {
             })
             .collect();
         let stats = field_stats(&magnitudes, first)?;
-        let buckets = self.buckets_of(&magnitudes);
+        let buckets = self.buckets_of(magnitudes.iter().map(|m| m.view()));
         let thresholds = pool_thresholds(
             (&self.past, &self.past_buckets),
             (&magnitudes, &buckets),
@@ -208,7 +208,7 @@ impl OnlineDetector {
         } else {
             None
         };
-        let own_buckets = own.as_ref().map(|(m, _)| self.buckets_of(m));
+        let own_buckets = own.as_ref().map(|(m, _)| self.buckets_of(m.iter().map(|m| m.view())));
         let own_thresholds = own
             .as_ref()
             .zip(own_buckets.as_ref())
@@ -324,13 +324,10 @@ fn keep_past<T>(past: &mut VecDeque<T>, new: impl IntoIterator<Item = T>, window
 }
 
 impl OnlineDetector {
-    /// The [`Buckets`] of each of `magnitudes` with robust statistics; none with the paper's.
-    fn buckets_of<'a, M>(&self, magnitudes: impl IntoParallelIterator<Item = &'a M>) -> Vec<Buckets>
-    where
-        M: MagnitudePlane + 'a,
-    {
+    /// The [`Buckets`] of each of `planes` with robust statistics; none with the paper's.
+    fn buckets_of<'a>(&self, planes: impl Iterator<Item = ArrayView2<'a, f32>>) -> Vec<Buckets> {
         match self.detector.params().statistics {
-            Statistics::Robust => magnitudes.into_par_iter().map(|m| Buckets::of(m.plane())).collect(),
+            Statistics::Robust => planes.collect::<Vec<_>>().into_par_iter().map(Buckets::of).collect(),
             Statistics::Paper => Vec::new(),
         }
     }
@@ -343,23 +340,6 @@ fn field_stats(magnitudes: &[Array2<f32>], first: usize) -> Result<Vec<FieldStat
         .zip(first..first + magnitudes.len())
         .map(|(m, i)| FieldStats::of(i, m.view()))
         .collect()
-}
-
-/// A field's magnitudes, alone or with their summary (what [`OnlineDetector`] holds).
-trait MagnitudePlane: Sync {
-    fn plane(&self) -> ArrayView2<'_, f32>;
-}
-
-impl MagnitudePlane for Array2<f32> {
-    fn plane(&self) -> ArrayView2<'_, f32> {
-        self.view()
-    }
-}
-
-impl MagnitudePlane for (Array2<f32>, FieldStats) {
-    fn plane(&self) -> ArrayView2<'_, f32> {
-        self.0.view()
-    }
 }
 
 #[cfg(test)]

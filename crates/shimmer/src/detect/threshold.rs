@@ -218,44 +218,24 @@ fn kth_distance(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], m
         unreachable!("called on at least k + 1 values");
     };
     let home = bucket_of(m);
-    // Each non-empty bucket's range of distances, in increasing order of its bounds on each
-    // side of the median's bucket: above it, buckets in increasing order; below it, in
-    // decreasing order.
-    let span = |b: usize| -> (f32, f32) {
-        let (lo, hi) = bucket_range(b);
-        match b.cmp(&home) {
-            std::cmp::Ordering::Greater => ((lo - m).abs(), (hi - m).abs()),
-            std::cmp::Ordering::Less => ((hi - m).abs(), (lo - m).abs()),
-            std::cmp::Ordering::Equal => (0.0, (hi - m).abs().max((lo - m).abs())),
-        }
-    };
-    let above: Vec<usize> = (home + 1..=last).filter(|&b| counts[b] > 0).collect();
-    let below: Vec<usize> = (first..home).rev().filter(|&b| counts[b] > 0).collect();
-    // The smallest bound `pick` (of the two ends, by `end`) at which the buckets whose bound
-    // is at most it hold k + 1 values: a merge of the two sides' sorted bounds (and the
-    // median's bucket, whose bounds are not ordered with the others' by construction).
-    let first_reaching = |end: fn((f32, f32)) -> f32| -> f32 {
-        let mut order: Vec<(f32, usize)> = Vec::with_capacity(above.len() + below.len() + 1);
-        let (mut i, mut j) = (0, 0);
-        while i < above.len() || j < below.len() {
-            let take_above = match (above.get(i), below.get(j)) {
-                (Some(&a), Some(&b)) => end(span(a)) <= end(span(b)),
-                (Some(_), None) => true,
-                _ => false,
+    // Each non-empty bucket's range of distances, and its count.
+    let spans: Vec<(f32, f32, usize)> = (first..=last)
+        .filter(|&b| counts[b] > 0)
+        .map(|b| {
+            let (lo, hi) = bucket_range(b);
+            let (near, far) = match b.cmp(&home) {
+                std::cmp::Ordering::Greater => ((lo - m).abs(), (hi - m).abs()),
+                std::cmp::Ordering::Less => ((hi - m).abs(), (lo - m).abs()),
+                std::cmp::Ordering::Equal => (0.0, (hi - m).abs().max((lo - m).abs())),
             };
-            if take_above {
-                order.push((end(span(above[i])), counts[above[i]]));
-                i += 1;
-            } else {
-                order.push((end(span(below[j])), counts[below[j]]));
-                j += 1;
-            }
-        }
-        if counts[home] > 0 {
-            let d = end(span(home));
-            let at = order.partition_point(|&(x, _)| x <= d);
-            order.insert(at, (d, counts[home]));
-        }
+            (near, far, counts[b])
+        })
+        .collect();
+    // The smallest bound (the near ends, or the far ones) at which the buckets whose bound is
+    // at most it hold k + 1 values.
+    let first_reaching = |end: fn(&(f32, f32, usize)) -> f32| -> f32 {
+        let mut order: Vec<(f32, usize)> = spans.iter().map(|s| (end(s), s.2)).collect();
+        order.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
         let mut total = 0usize;
         for (d, c) in order {
             total += c;
@@ -265,8 +245,8 @@ fn kth_distance(magnitudes: &[ndarray::ArrayView2<'_, f32>], counts: &[usize], m
         }
         unreachable!("the counts hold at least k + 1 values");
     };
-    let a = first_reaching(|(lo, _)| lo);
-    let b = first_reaching(|(_, hi)| hi);
+    let a = first_reaching(|s| s.0);
+    let b = first_reaching(|s| s.1);
     let mut under = 0usize;
     let mut inside = Vec::new();
     for_each(magnitudes, |x| {

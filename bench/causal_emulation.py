@@ -25,13 +25,7 @@ import sys
 import numpy as np
 import pywt
 
-
-def read_flo(path):
-    with open(path, "rb") as f:
-        np.fromfile(f, np.float32, 1)
-        w, h = np.fromfile(f, np.int32, 2)
-        d = np.fromfile(f, np.float32, 2 * w * h).reshape(h, w, 2)
-    return d[..., 0] + 1j * d[..., 1]
+from flo import read_flo
 
 
 def cshrink(x, t):
@@ -49,6 +43,7 @@ def iterate(z, t_mu, t_lambda, n=5):
 
 def main(run, gt_path):
     V = np.stack([read_flo(p) for p in sorted(glob.glob(f"{run}/stages/compensated/*.flo"))])
+    V = V[..., 0] + 1j * V[..., 1]
     T, H, W = V.shape
     gt = {}
     for line in open(gt_path):

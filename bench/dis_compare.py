@@ -31,24 +31,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from flo import read_flo
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "flow" / "middlebury"
 PRESETS = [("ultrafast", cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST), ("fast", cv2.DISOPTICAL_FLOW_PRESET_FAST),
            ("medium", cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)]
 
 
-def read_flo(path):
-    with open(path, "rb") as f:
-        magic = np.frombuffer(f.read(4), "<f4")[0]
-        assert magic == 202021.25, f"{path}: not a .flo file"
-        w, h = np.frombuffer(f.read(8), "<i4")
-        data = np.frombuffer(f.read(), "<f4").reshape(h, w, 2)
-    return data[..., 0], data[..., 1]
-
-
 def epe(gt, flow):
     """Middlebury endpoint error over the pixels of known ground truth."""
-    tu, tv = gt
+    tu, tv = np.moveaxis(gt, -1, 0)
     known = (np.abs(tu) <= 1e9) & (np.abs(tv) <= 1e9) & np.isfinite(tu) & np.isfinite(tv)
     du = flow[..., 0][known].astype(np.float64) - tu[known]
     dv = flow[..., 1][known].astype(np.float64) - tv[known]

@@ -34,6 +34,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from flo import read_flo
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "flow" / "middlebury"
 
@@ -47,18 +49,9 @@ def child_cpu():
     return r.ru_utime + r.ru_stime
 
 
-def read_flo(path):
-    with open(path, "rb") as f:
-        magic = np.frombuffer(f.read(4), "<f4")[0]
-        assert magic == 202021.25, f"{path}: not a .flo file"
-        w, h = np.frombuffer(f.read(8), "<i4")
-        data = np.frombuffer(f.read(), "<f4").reshape(h, w, 2)
-    return data[..., 0], data[..., 1]
-
-
 def accuracy(gt, u, v):
     """Middlebury EPE and AAE over pixels of known ground truth (Baker et al. 2011)."""
-    tu, tv = gt
+    tu, tv = np.moveaxis(gt, -1, 0)
     known = (np.abs(tu) <= 1e9) & (np.abs(tv) <= 1e9) & np.isfinite(tu) & np.isfinite(tv)
     tu, tv = tu[known].astype(np.float64), tv[known].astype(np.float64)
     u, v = u[known].astype(np.float64), v[known].astype(np.float64)

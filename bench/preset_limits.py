@@ -36,15 +36,9 @@ import tomllib
 
 import numpy as np
 
+from flo import read_flo
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def read_flo(path):
-    with open(path, "rb") as f:
-        if np.frombuffer(f.read(4), np.float32)[0] != 202021.25:
-            raise SystemExit(f"{path}: not a Middlebury .flo file")
-        w, h = np.frombuffer(f.read(8), np.int32)
-        return np.frombuffer(f.read(), np.float32).reshape(h, w, 2)
 
 
 def volume(folder):

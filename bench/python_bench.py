@@ -35,14 +35,9 @@ import shimmer
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "bench"))
 from decompose_bench import pywt_coef_loop  # noqa: E402  (the same loop as the earlier benchmark)
+from flo import read_flo  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data" / "flow" / "middlebury"
-
-
-def read_flo(path):
-    raw = Path(path).read_bytes()
-    w, h = np.frombuffer(raw[4:12], "<i4")
-    return np.frombuffer(raw[12:], "<f4").reshape(h, w, 2)
 
 
 def epe(gt, f):

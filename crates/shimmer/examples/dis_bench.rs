@@ -19,6 +19,9 @@ use shimmer::io::flo::read_flo;
 use shimmer::io::read_image;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    // The allocator setting the `shimmer` command and the Python module make at start, so
+    // the solves here allocate as they do there (freed planes reused, not mapped anew).
+    shimmer::pipeline::return_large_blocks();
     let mut presets = vec![DisPreset::UltraFast, DisPreset::Fast, DisPreset::Medium];
     let mut data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/flow/middlebury");
     let mut json = false;

@@ -203,14 +203,21 @@ impl Dis {
     /// level's patches).
     pub fn compute_with_report(&self, i0: &Image, i1: &Image) -> Result<(Flow, FlowReport)> {
         check_shapes(&[i0, i1])?;
-        let (a, b) = (contiguous(i0), contiguous(i1));
-        // One pass finds the grey range and whether every level is finite; only a frame that
-        // is not goes through the scan that names the first bad pixel.
-        let (map, finite) = stretch(&a, &b, Exec::Parallel);
-        if !finite {
-            check_frames(&[i0, i1])?;
-        }
-        Ok(self.solve(&a, &b, i0.dim(), map, Exec::Parallel))
+        let exec = if rayon::current_num_threads() > 1 {
+            Exec::Parallel
+        } else {
+            Exec::Sequential
+        };
+        rayon::scope(|_| {
+            let (a, b) = (contiguous(i0), contiguous(i1));
+            // One pass finds the grey range and whether every level is finite; only a frame that
+            // is not goes through the scan that names the first bad pixel.
+            let (map, finite) = stretch(&a, &b, exec);
+            if !finite {
+                check_frames(&[i0, i1])?;
+            }
+            Ok(self.solve(&a, &b, i0.dim(), map, exec))
+        })
     }
 
     /// The solve of frames already checked.
@@ -303,30 +310,9 @@ fn contiguous(img: &Image) -> std::borrow::Cow<'_, [f32]> {
 /// Applied after the first reduction, which commutes with it (weights summing to 1). Also
 /// whether every grey level is finite.
 fn stretch(a: &[f32], b: &[f32], exec: Exec) -> ((f32, f32), bool) {
-    // Blocks in parallel, each with eight running extremes and a NaN flag (vectorised); min and
-    // max are exact, so the order they are combined in does not matter.
-    let block = |img: &[f32]| -> (f32, f32, bool) {
-        let (mut lo, mut hi, mut nan) = ([f32::INFINITY; 8], [f32::NEG_INFINITY; 8], [false; 8]);
-        let chunks = img.chunks_exact(8);
-        let rem = chunks.remainder();
-        for c in chunks {
-            for k in 0..8 {
-                lo[k] = if c[k] < lo[k] { c[k] } else { lo[k] };
-                hi[k] = if c[k] > hi[k] { c[k] } else { hi[k] };
-                nan[k] |= c[k].is_nan();
-            }
-        }
-        for (k, &x) in rem.iter().enumerate() {
-            lo[k] = lo[k].min(x);
-            hi[k] = hi[k].max(x);
-            nan[k] |= x.is_nan();
-        }
-        (
-            lo.iter().copied().fold(f32::INFINITY, f32::min),
-            hi.iter().copied().fold(f32::NEG_INFINITY, f32::max),
-            nan.iter().any(|&x| x),
-        )
-    };
+    // Blocks in parallel, each with running extremes in eight lanes (vectorised); min and max
+    // are exact, so the order they are combined in does not matter.
+    let block = |img: &[f32]| range_block(img);
     let n = match exec {
         Exec::Parallel => 1 << 16,
         Exec::Sequential => usize::MAX,
@@ -339,13 +325,44 @@ fn stretch(a: &[f32], b: &[f32], exec: Exec) -> ((f32, f32), bool) {
             || (f32::INFINITY, f32::NEG_INFINITY, false),
             |x, y| (x.0.min(y.0), x.1.max(y.1), x.2 | y.2),
         );
-    let finite = !nan && lo.is_finite() && hi.is_finite();
+    let finite = !nan;
     let den = f64::from(hi) - f64::from(lo);
     if finite && den > 0.0 {
         ((lo, (255.0 / den) as f32), finite)
     } else {
         ((0.0, 1.0), finite)
     }
+}
+
+avx2_dispatch! {
+    /// The least and the greatest grey level of `img`, and whether one is not finite.
+    fn range_block / range_block_avx2 => range_block_impl(img: &[f32]) -> (f32, f32, bool)
+}
+
+#[inline(always)]
+fn range_block_impl(img: &[f32]) -> (f32, f32, bool) {
+    // Eight lanes of running extremes; `x·0` is 0 for every finite `x` and NaN otherwise, so a
+    // lane's sum stays 0 exactly while its values are finite (one multiply-add, no branch).
+    let (mut lo, mut hi, mut bad) = ([f32::INFINITY; 8], [f32::NEG_INFINITY; 8], [0.0f32; 8]);
+    let chunks = img.chunks_exact(8);
+    let rem = chunks.remainder();
+    for c in chunks {
+        for k in 0..8 {
+            lo[k] = if c[k] < lo[k] { c[k] } else { lo[k] };
+            hi[k] = if c[k] > hi[k] { c[k] } else { hi[k] };
+            bad[k] += c[k] * 0.0;
+        }
+    }
+    for (k, &x) in rem.iter().enumerate() {
+        lo[k] = if x < lo[k] { x } else { lo[k] };
+        hi[k] = if x > hi[k] { x } else { hi[k] };
+        bad[k] += x * 0.0;
+    }
+    (
+        lo.iter().copied().fold(f32::INFINITY, f32::min),
+        hi.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        bad.iter().any(|&x| x != 0.0),
+    )
 }
 
 /// One pyramid level: both frames, `I1` padded by [`BORDER`] replicated pixels, and the Sobel
@@ -798,6 +815,27 @@ mod tests {
                 other => panic!("{name}: {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn the_range_pass_finds_the_extremes_and_every_bad_value() {
+        // 19 values: two full lanes of 8 and a remainder of 3, so a bad value is tried in
+        // every lane of the vector loop and of the tail.
+        let base: Vec<f32> = (0..19).map(|k| ((k * 7) % 19) as f32 - 4.5).collect();
+        let kernels: [fn(&[f32]) -> (f32, f32, bool); 2] = [range_block, range_block_impl];
+        for f in kernels {
+            assert_eq!(f(&base), (-4.5, 13.5, false));
+            for k in 0..base.len() {
+                for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                    let mut x = base.clone();
+                    x[k] = bad;
+                    assert!(f(&x).2, "{bad} at {k} not flagged");
+                }
+            }
+        }
+        // The stretch of a pair: both frames' range mapped to [0, 255].
+        let ((lo, k), finite) = stretch(&base, &[20.0; 5], Exec::Sequential);
+        assert!(finite && lo == -4.5 && (k - 255.0 / 24.5).abs() < 1e-6, "{lo} {k}");
     }
 
     #[test]

@@ -41,14 +41,18 @@ pub(crate) fn area(src: &[f32], w: usize, h: usize, nw: usize, nh: usize, exec: 
     let tx = area_taps(w, nw);
     let ty = area_taps(h, nh);
     // Along rows first (h × nw), then along columns, each output row a weighted sum of rows.
+    // An exact factor (every output the mean of `f` whole samples, one weight) skips the
+    // taps: the same products summed in the same order, so the same values.
+    let factor = w.is_multiple_of(nw).then_some(w / nw).filter(|f| matches!(f, 2 | 4 | 8));
     let mut mid = vec![0.0f32; nw * h];
     mid.par_chunks_mut(nw)
         .with_min_len(exec.min_rows())
         .enumerate()
         .for_each(|(r, out)| {
             let row = &src[r * w..(r + 1) * w];
-            for (o, taps) in out.iter_mut().zip(&tx) {
-                *o = taps.iter().map(|&(k, wt)| wt * row[k]).sum();
+            match factor {
+                Some(f) => box_row(row, f, tx[0][0].1, out),
+                None => taps_row(row, &tx, out),
             }
         });
     let mut out = vec![0.0f32; nw * nh];
@@ -57,12 +61,54 @@ pub(crate) fn area(src: &[f32], w: usize, h: usize, nw: usize, nh: usize, exec: 
         .enumerate()
         .for_each(|(r, o)| {
             for &(k, wt) in &ty[r] {
-                for (x, &m) in o.iter_mut().zip(&mid[k * nw..(k + 1) * nw]) {
-                    *x += wt * m;
-                }
+                add_scaled(o, wt, &mid[k * nw..(k + 1) * nw]);
             }
         });
     out
+}
+
+/// `out[x] = Σ wt · row[k]` over output `x`'s taps, in order.
+fn taps_row(row: &[f32], taps: &[Taps], out: &mut [f32]) {
+    for (o, taps) in out.iter_mut().zip(taps) {
+        *o = taps.iter().map(|&(k, wt)| wt * row[k]).sum();
+    }
+}
+
+avx2_dispatch! {
+    /// `out[x] = Σ_c wt · row[f·x + c]` over `c < f` in order, `f` 2, 4 or 8.
+    fn box_row / box_row_avx2 => box_row_impl(row: &[f32], f: usize, wt: f32, out: &mut [f32])
+}
+
+#[inline(always)]
+fn box_row_impl(row: &[f32], f: usize, wt: f32, out: &mut [f32]) {
+    #[inline(always)]
+    fn by<const F: usize>(row: &[f32], wt: f32, out: &mut [f32]) {
+        for (o, c) in out.iter_mut().zip(row.chunks_exact(F)) {
+            // −0 starts the sum as `Iterator::sum` does.
+            let mut acc = -0.0f32;
+            for &x in c {
+                acc += wt * x;
+            }
+            *o = acc;
+        }
+    }
+    match f {
+        2 => by::<2>(row, wt, out),
+        4 => by::<4>(row, wt, out),
+        _ => by::<8>(row, wt, out),
+    }
+}
+
+avx2_dispatch! {
+    /// `o += wt · m`, lane by lane.
+    fn add_scaled / add_scaled_avx2 => add_scaled_impl(o: &mut [f32], wt: f32, m: &[f32])
+}
+
+#[inline(always)]
+fn add_scaled_impl(o: &mut [f32], wt: f32, m: &[f32]) {
+    for (x, &m) in o.iter_mut().zip(m) {
+        *x += wt * m;
+    }
 }
 
 /// Bilinear taps along an axis: for output `x`, the two input indices and the weight of the
@@ -206,6 +252,42 @@ mod tests {
         let out = area(&flat, 7, 5, 3, 2, Exec::Parallel);
         // Weights sum to 1 within f32 rounding of a few terms.
         assert!(out.iter().all(|x| (x - 42.0).abs() < 1e-4), "{out:?}");
+    }
+
+    #[test]
+    fn exact_factors_take_the_box_path_with_the_taps_values() {
+        // The box path must give the taps' sums bit for bit (same products, same order), on
+        // values of every magnitude and sign.
+        let mut seed = 7u64;
+        for f in [2usize, 4, 8] {
+            let nw = 13;
+            let row: Vec<f32> = (0..f * nw)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 10f32.powi((seed % 7) as i32 - 3)
+                })
+                .collect();
+            let taps = area_taps(f * nw, nw);
+            assert!(taps
+                .iter()
+                .flatten()
+                .all(|&(_, wt)| wt.to_bits() == taps[0][0].1.to_bits()));
+            let (mut by_taps, mut by_box) = (vec![0.0f32; nw], vec![0.0f32; nw]);
+            taps_row(&row, &taps, &mut by_taps);
+            box_row(&row, f, taps[0][0].1, &mut by_box);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&by_taps), bits(&by_box), "factor {f}");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let mut plain = vec![0.0f32; nw];
+                box_row_impl(&row, f, taps[0][0].1, &mut plain);
+                assert_eq!(bits(&plain), bits(&by_box), "factor {f}, baseline and AVX2");
+            }
+        }
+        // All −0 sums to −0, as `Iterator::sum` does.
+        let mut out = [1.0f32; 2];
+        box_row(&[-0.0; 8], 4, 0.25, &mut out);
+        assert!(out.iter().all(|x| x.to_bits() == (-0.0f32).to_bits()));
     }
 
     #[test]

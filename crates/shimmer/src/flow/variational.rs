@@ -85,11 +85,7 @@ impl<const N: usize> Board<N> {
                 .for_each(|(i, row)| {
                     let off = (i + c) % 2;
                     for (p, plane) in planes.iter().enumerate() {
-                        let src = &plane[i * w..(i + 1) * w];
-                        let dst = &mut row[p * s..(p + 1) * s];
-                        for (k, j) in (off..w).step_by(2).enumerate() {
-                            dst[k + 1] = src[j];
-                        }
+                        gather_colour(&plane[i * w..(i + 1) * w], off, &mut row[p * s + 1..(p + 1) * s]);
                     }
                 });
         }
@@ -105,9 +101,7 @@ impl<const N: usize> Board<N> {
             .for_each(|(i, o)| {
                 for c in 0..2 {
                     let row = &self.cells[c][((i + 1) * N + p) * s..][..s];
-                    for (k, j) in (((i + c) % 2)..w).step_by(2).enumerate() {
-                        o[j] += row[k + 1];
-                    }
+                    add_colour(&row[1..], (i + c) % 2, o);
                 }
             });
     }
@@ -117,6 +111,30 @@ impl<const N: usize> Board<N> {
         let s = self.stride;
         let base = r * N * s;
         std::array::from_fn(|p| &self.cells[c][base + p * s..base + (p + 1) * s])
+    }
+}
+
+avx2_dispatch! {
+    /// `dst[k] = src[off + 2k]` for every such pixel of the row.
+    fn gather_colour / gather_colour_avx2 => gather_colour_impl(src: &[f32], off: usize, dst: &mut [f32])
+}
+
+#[inline(always)]
+fn gather_colour_impl(src: &[f32], off: usize, dst: &mut [f32]) {
+    for (d, &x) in dst.iter_mut().zip(src[off..].iter().step_by(2)) {
+        *d = x;
+    }
+}
+
+avx2_dispatch! {
+    /// `out[off + 2k] += src[k]` for every such pixel of the row.
+    fn add_colour / add_colour_avx2 => add_colour_impl(src: &[f32], off: usize, out: &mut [f32])
+}
+
+#[inline(always)]
+fn add_colour_impl(src: &[f32], off: usize, out: &mut [f32]) {
+    for (o, &x) in out[off..].iter_mut().step_by(2).zip(src) {
+        *o += x;
     }
 }
 
@@ -141,31 +159,19 @@ impl Variational {
             Exec::Sequential => usize::MAX,
             Exec::Parallel => h.div_ceil(2 * rayon::current_num_threads()).max(4),
         };
-        let min_px = min_rows.saturating_mul(w);
         // I1 warped by W, the mean image and the temporal difference (OpenCV's prepareBuffers).
         let mut warped = vec![0.0f32; w * h];
         warped
             .par_chunks_mut(w)
             .with_min_len(min_rows)
             .enumerate()
-            .for_each(|(i, out)| {
-                for (j, o) in out.iter_mut().enumerate() {
-                    let k = i * w + j;
-                    *o = bilinear(i1, w, h, j as f32 + u[k], i as f32 + v[k]);
-                }
-            });
-        let avg: Vec<f32> = i0
-            .par_iter()
-            .zip(&warped)
-            .with_min_len(min_px)
-            .map(|(&a, &b)| 0.5 * a + 0.5 * b)
-            .collect();
-        let iz: Vec<f32> = warped
-            .par_iter()
-            .zip(i0)
-            .with_min_len(min_px)
-            .map(|(&b, &a)| b - a)
-            .collect();
+            .for_each(|(i, out)| warp_row(i1, w, h, i, &u[i * w..(i + 1) * w], &v[i * w..(i + 1) * w], out));
+        let (mut avg, mut iz) = (vec![0.0f32; w * h], vec![0.0f32; w * h]);
+        avg.par_chunks_mut(w)
+            .zip(iz.par_chunks_mut(w))
+            .with_min_len(min_rows)
+            .enumerate()
+            .for_each(|(i, (a, z))| mean_and_difference(&i0[i * w..(i + 1) * w], &warped[i * w..(i + 1) * w], a, z));
         let (ix, iy) = (diff_x(&avg, w, min_rows), diff_y(&avg, w, min_rows));
         let (ixz, iyz) = (diff_x(&iz, w, min_rows), diff_y(&iz, w, min_rows));
         let (ixx, ixy, iyy) = (
@@ -176,11 +182,12 @@ impl Variational {
         // The normalisations do not change between fixed-point iterations: their inverses once.
         let zeta2 = ZETA * ZETA;
         let inv = |a: &[f32], b: &[f32]| -> Vec<f32> {
-            a.par_iter()
-                .zip(b)
-                .with_min_len(min_px)
-                .map(|(&x, &y)| 1.0 / (x * x + y * y + zeta2))
-                .collect()
+            let mut out = vec![0.0f32; a.len()];
+            out.par_chunks_mut(w)
+                .with_min_len(min_rows)
+                .enumerate()
+                .for_each(|(i, o)| inverse_norm(&a[i * w..(i + 1) * w], &b[i * w..(i + 1) * w], zeta2, o));
+            out
         };
         let (idn, idnx, idny) = (inv(&ix, &iy), inv(&ixx, &ixy), inv(&iyy, &ixy));
         let der = Board::<11>::split(
@@ -598,9 +605,46 @@ fn sor_lanes(
     }
 }
 
+avx2_dispatch! {
+    /// Row `i` of `I1` warped by `(u, v)` (that row's flow), bilinearly, into `out`.
+    fn warp_row / warp_row_avx2 => warp_row_impl(i1: &[f32], w: usize, h: usize, i: usize, u: &[f32], v: &[f32], out: &mut [f32])
+}
+
+#[inline(always)]
+fn warp_row_impl(i1: &[f32], w: usize, h: usize, i: usize, u: &[f32], v: &[f32], out: &mut [f32]) {
+    for (j, ((o, &du), &dv)) in out.iter_mut().zip(u).zip(v).enumerate() {
+        *o = bilinear(i1, w, h, j as f32 + du, i as f32 + dv);
+    }
+}
+
+avx2_dispatch! {
+    /// `avg = (a + b) / 2` and `iz = b − a`, lane by lane.
+    fn mean_and_difference / mean_and_difference_avx2 => mean_and_difference_impl(a: &[f32], b: &[f32], avg: &mut [f32], iz: &mut [f32])
+}
+
+#[inline(always)]
+fn mean_and_difference_impl(a: &[f32], b: &[f32], avg: &mut [f32], iz: &mut [f32]) {
+    for (((m, z), &a), &b) in avg.iter_mut().zip(iz.iter_mut()).zip(a).zip(b) {
+        *m = 0.5 * a + 0.5 * b;
+        *z = b - a;
+    }
+}
+
+avx2_dispatch! {
+    /// `out = 1 / (a² + b² + ζ²)`, lane by lane.
+    fn inverse_norm / inverse_norm_avx2 => inverse_norm_impl(a: &[f32], b: &[f32], zeta2: f32, out: &mut [f32])
+}
+
+#[inline(always)]
+fn inverse_norm_impl(a: &[f32], b: &[f32], zeta2: f32, out: &mut [f32]) {
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = 1.0 / (x * x + y * y + zeta2);
+    }
+}
+
 /// Bilinear value of `img` (`w × h`) at `(x, y)`, edges replicated (OpenCV's `remap` with
 /// `INTER_LINEAR`, `BORDER_REPLICATE`).
-#[inline]
+#[inline(always)]
 fn bilinear(img: &[f32], w: usize, h: usize, x: f32, y: f32) -> f32 {
     // Far outside every tap clamps to the edge; NaN goes to −1.
     let x = x.max(-1.0).min(w as f32);
@@ -622,12 +666,37 @@ fn diff_x(f: &[f32], w: usize, min_rows: usize) -> Vec<f32> {
     out.par_chunks_mut(w)
         .zip(f.par_chunks(w))
         .with_min_len(min_rows)
-        .for_each(|(o, r)| {
-            for j in 0..w {
-                o[j] = r[(j + 1).min(w - 1)] - r[j.saturating_sub(1)];
-            }
-        });
+        .for_each(|(o, r)| diff_row(r, o));
     out
+}
+
+avx2_dispatch! {
+    /// `o[j] = r[j + 1] − r[j − 1]`, edges replicated.
+    fn diff_row / diff_row_avx2 => diff_row_impl(r: &[f32], o: &mut [f32])
+}
+
+#[inline(always)]
+fn diff_row_impl(r: &[f32], o: &mut [f32]) {
+    let w = r.len();
+    o[0] = r[1.min(w - 1)] - r[0];
+    for j in 1..w.saturating_sub(1) {
+        o[j] = r[j + 1] - r[j - 1];
+    }
+    if w > 1 {
+        o[w - 1] = r[w - 1] - r[w - 2];
+    }
+}
+
+avx2_dispatch! {
+    /// `o = a − b`, lane by lane.
+    fn difference / difference_avx2 => difference_impl(a: &[f32], b: &[f32], o: &mut [f32])
+}
+
+#[inline(always)]
+fn difference_impl(a: &[f32], b: &[f32], o: &mut [f32]) {
+    for ((o, &a), &b) in o.iter_mut().zip(a).zip(b) {
+        *o = a - b;
+    }
 }
 
 /// `f[i + 1] − f[i − 1]` along columns, edges replicated.
@@ -639,9 +708,7 @@ fn diff_y(f: &[f32], w: usize, min_rows: usize) -> Vec<f32> {
         .enumerate()
         .for_each(|(i, o)| {
             let (up, down) = (&f[i.saturating_sub(1) * w..][..w], &f[(i + 1).min(h - 1) * w..][..w]);
-            for j in 0..w {
-                o[j] = down[j] - up[j];
-            }
+            difference(down, up, o);
         });
     out
 }

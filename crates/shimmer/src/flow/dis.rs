@@ -55,7 +55,9 @@ mod search;
 
 use super::resize::{area, linear};
 use super::variational::Variational;
-use super::{avx2_dispatch, check_frames, check_param, check_shapes, Exec, FlowReport, LevelReport, Result, MIN_SIDE};
+use super::{
+    avx2_dispatch, check_frames, check_param, check_shapes, in_pool, Exec, FlowReport, LevelReport, Result, MIN_SIDE,
+};
 use crate::core::{Flow, Image};
 use search::{inverse_search, Grid};
 
@@ -203,12 +205,7 @@ impl Dis {
     /// level's patches).
     pub fn compute_with_report(&self, i0: &Image, i1: &Image) -> Result<(Flow, FlowReport)> {
         check_shapes(&[i0, i1])?;
-        let exec = if rayon::current_num_threads() > 1 {
-            Exec::Parallel
-        } else {
-            Exec::Sequential
-        };
-        rayon::scope(|_| {
+        in_pool(|exec| {
             let (a, b) = (contiguous(i0), contiguous(i1));
             // One pass finds the grey range and whether every level is finite; only a frame that
             // is not goes through the scan that names the first bad pixel.
@@ -822,7 +819,8 @@ mod tests {
         // 19 values: two full lanes of 8 and a remainder of 3, so a bad value is tried in
         // every lane of the vector loop and of the tail.
         let base: Vec<f32> = (0..19).map(|k| ((k * 7) % 19) as f32 - 4.5).collect();
-        let kernels: [fn(&[f32]) -> (f32, f32, bool); 2] = [range_block, range_block_impl];
+        type Range = fn(&[f32]) -> (f32, f32, bool);
+        let kernels: [Range; 2] = [range_block, range_block_impl];
         for f in kernels {
             assert_eq!(f(&base), (-4.5, 13.5, false));
             for k in 0..base.len() {

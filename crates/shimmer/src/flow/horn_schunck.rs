@@ -121,7 +121,7 @@ impl HornSchunck {
     /// The flow and the iterations run on each level.
     pub fn compute_with_report(&self, i0: &Image, i1: &Image) -> Result<(Flow, FlowReport)> {
         check_frames(&[i0, i1])?;
-        Ok(self.run(i0, i1, Exec::Parallel))
+        Ok(super::in_pool(|exec| self.run(i0, i1, exec)))
     }
 
     pub(crate) fn run(&self, i0: &Image, i1: &Image, exec: Exec) -> (Flow, FlowReport) {

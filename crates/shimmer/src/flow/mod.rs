@@ -174,6 +174,19 @@ impl Exec {
     }
 }
 
+/// Runs `solve` inside rayon's pool, given the execution a whole solve should use: on the
+/// calling thread when the pool has one thread, else split across it. A solve is hundreds of
+/// short parallel passes; started from a thread outside the pool, each would hand its work to
+/// the pool and sleep until it was done (a wake-up and a context switch per pass, 35 % of
+/// DIS's time at its fast preset, `bench/README.md`), where inside the pool they cost a join.
+pub(crate) fn in_pool<R: Send>(solve: impl FnOnce(Exec) -> R + Send) -> R {
+    if rayon::current_num_threads() > 1 {
+        rayon::scope(|_| solve(Exec::Parallel))
+    } else {
+        solve(Exec::Sequential)
+    }
+}
+
 /// What a solver did on one pyramid level.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct LevelReport {
@@ -261,7 +274,7 @@ impl FlowSolver {
             return s.compute_with_report(i0, i1);
         }
         check_frames(&[i0, i1])?;
-        Ok(self.run(i0, i1, Exec::Parallel))
+        Ok(in_pool(|exec| self.run(i0, i1, exec)))
     }
 
     fn run(&self, i0: &Image, i1: &Image, exec: Exec) -> (Flow, FlowReport) {
@@ -296,7 +309,7 @@ pub fn sequence_flow(frames: &[Image], params: &FlowParams, progress: &dyn Progr
             .map(|k| one(k, Exec::Sequential))
             .collect()
     } else {
-        (0..pairs).map(|k| one(k, Exec::Parallel)).collect()
+        in_pool(|exec| (0..pairs).map(|k| one(k, exec)).collect())
     };
     progress.finish();
     Ok(flows)

@@ -43,7 +43,10 @@ pub(crate) fn area(src: &[f32], w: usize, h: usize, nw: usize, nh: usize, exec: 
     // Along rows first (h × nw), then along columns, each output row a weighted sum of rows.
     // An exact factor (every output the mean of `f` whole samples, one weight) skips the
     // taps: the same products summed in the same order, so the same values.
-    let factor = w.is_multiple_of(nw).then_some(w / nw).filter(|f| matches!(f, 2 | 4 | 8));
+    let factor = w
+        .is_multiple_of(nw)
+        .then_some(w / nw)
+        .filter(|f| matches!(f, 2 | 4 | 8));
     let mut mid = vec![0.0f32; nw * h];
     mid.par_chunks_mut(nw)
         .with_min_len(exec.min_rows())

@@ -309,20 +309,19 @@ fn contiguous(img: &Image) -> std::borrow::Cow<'_, [f32]> {
 fn stretch(a: &[f32], b: &[f32], exec: Exec) -> ((f32, f32), bool) {
     // Blocks in parallel, each with running extremes in eight lanes (vectorised); min and max
     // are exact, so the order they are combined in does not matter.
-    let block = |img: &[f32]| range_block(img);
     let n = match exec {
         Exec::Parallel => 1 << 16,
         Exec::Sequential => usize::MAX,
     };
-    let (lo, hi, nan) = a
+    let (lo, hi, bad) = a
         .par_chunks(n.min(a.len().max(1)))
         .chain(b.par_chunks(n.min(b.len().max(1))))
-        .map(block)
+        .map(range_block)
         .reduce(
             || (f32::INFINITY, f32::NEG_INFINITY, false),
             |x, y| (x.0.min(y.0), x.1.max(y.1), x.2 | y.2),
         );
-    let finite = !nan;
+    let finite = !bad;
     let den = f64::from(hi) - f64::from(lo);
     if finite && den > 0.0 {
         ((lo, (255.0 / den) as f32), finite)
@@ -339,7 +338,7 @@ avx2_dispatch! {
 #[inline(always)]
 fn range_block_impl(img: &[f32]) -> (f32, f32, bool) {
     // Eight lanes of running extremes; `x·0` is 0 for every finite `x` and NaN otherwise, so a
-    // lane's sum stays 0 exactly while its values are finite (one multiply-add, no branch).
+    // lane's sum stays 0 exactly while its values are finite (a multiply and an add, no branch).
     let (mut lo, mut hi, mut bad) = ([f32::INFINITY; 8], [f32::NEG_INFINITY; 8], [0.0f32; 8]);
     let chunks = img.chunks_exact(8);
     let rem = chunks.remainder();
@@ -718,6 +717,10 @@ mod tests {
             assert_eq!(one, run(2), "{p:?}");
             assert_eq!(one, run(3), "{p:?}");
             assert_eq!(one, s.run(&i0, &i1, Exec::Sequential).0, "{p:?}");
+            // `compute` on a one-thread pool runs sequentially (`flow::in_pool`): the split
+            // execution on one thread, run explicitly.
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+            assert_eq!(one, pool.install(|| s.run(&i0, &i1, Exec::Parallel).0), "{p:?}");
         }
     }
 
@@ -824,6 +827,12 @@ mod tests {
         for f in kernels {
             assert_eq!(f(&base), (-4.5, 13.5, false));
             for k in 0..base.len() {
+                // Each extreme found in whichever lane, or the tail, holds it.
+                let mut x = base.clone();
+                x[k] = -100.0;
+                assert_eq!(f(&x).0, -100.0, "least at {k}");
+                x[k] = 100.0;
+                assert_eq!(f(&x).1, 100.0, "greatest at {k}");
                 for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
                     let mut x = base.clone();
                     x[k] = bad;
@@ -833,7 +842,7 @@ mod tests {
         }
         // The stretch of a pair: both frames' range mapped to [0, 255].
         let ((lo, k), finite) = stretch(&base, &[20.0; 5], Exec::Sequential);
-        assert!(finite && lo == -4.5 && (k - 255.0 / 24.5).abs() < 1e-6, "{lo} {k}");
+        assert!(finite && lo == -4.5 && k == (255.0f64 / 24.5) as f32, "{lo} {k}");
     }
 
     #[test]

@@ -421,6 +421,10 @@ mod tests {
         let one = run(1);
         assert_eq!(one, run(4));
         assert_eq!(one, s.run(&i0, &i1, Exec::Sequential).0);
+        // `compute` on a one-thread pool runs sequentially (`flow::in_pool`): the split
+        // execution on one thread, run explicitly.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        assert_eq!(one, pool.install(|| s.run(&i0, &i1, Exec::Parallel).0));
     }
 
     #[test]

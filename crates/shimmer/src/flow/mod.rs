@@ -146,8 +146,8 @@ pub enum Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// How the solvers spread one pair's work: across row bands on rayon's threads, or on the
-/// calling thread only (used when a sequence already runs pairs in parallel). Both give
-/// bit-identical results.
+/// calling thread only (used when a sequence already runs pairs in parallel, or when the pool
+/// has one thread, [`in_pool`]). Both give bit-identical results.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Exec {
     /// Split rows across rayon's threads.

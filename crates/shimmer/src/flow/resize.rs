@@ -286,6 +286,31 @@ mod tests {
                 box_row_impl(&row, f, taps[0][0].1, &mut plain);
                 assert_eq!(bits(&plain), bits(&by_box), "factor {f}, baseline and AVX2");
             }
+            // And `area` itself (which takes the box path here) equals the taps' reduction of
+            // the rows followed by its column pass, on a 3-row image reduced to 2 rows.
+            let img: Vec<f32> = row
+                .iter()
+                .chain(&row)
+                .chain(&row)
+                .enumerate()
+                .map(|(i, &x)| x + (i % 5) as f32)
+                .collect();
+            let w = f * nw;
+            let mut mid = vec![0.0f32; 3 * nw];
+            for (r, m) in mid.chunks_exact_mut(nw).enumerate() {
+                taps_row(&img[r * w..(r + 1) * w], &taps, m);
+            }
+            let mut want = vec![0.0f32; 2 * nw];
+            for (o, ty) in want.chunks_exact_mut(nw).zip(area_taps(3, 2)) {
+                for (k, wt) in ty {
+                    add_scaled_impl(o, wt, &mid[k * nw..(k + 1) * nw]);
+                }
+            }
+            assert_eq!(
+                bits(&area(&img, w, 3, nw, 2, Exec::Parallel)),
+                bits(&want),
+                "factor {f}, area"
+            );
         }
         // All −0 sums to −0, as `Iterator::sum` does.
         let mut out = [1.0f32; 2];

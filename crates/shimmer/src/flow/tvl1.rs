@@ -640,8 +640,9 @@ mod tests {
 
     #[test]
     fn result_does_not_depend_on_the_thread_count() {
-        // 160 × 120 ≥ PARALLEL_MIN_PIXELS: the finest level is split into 2 bands on one
-        // thread and 6 on three.
+        // 160 × 120 ≥ PARALLEL_MIN_PIXELS: split execution cuts the finest level into 2 bands
+        // on one thread and 6 on three; `compute` on a one-thread pool runs it as 1 band
+        // (`flow::in_pool`), so the split on one thread is run explicitly.
         let (i0, i1) = translated(160, 120, (0.8, 0.4));
         let s = TvL1::new(TvL1Params {
             warps: 2,
@@ -656,6 +657,8 @@ mod tests {
         let one = run(1);
         assert_eq!(one, run(3));
         assert_eq!(one, s.run(&i0, &i1, Exec::Sequential).0);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        assert_eq!(one, pool.install(|| s.run(&i0, &i1, Exec::Parallel).0));
     }
 
     #[test]

@@ -72,7 +72,6 @@ impl<const N: usize> Board<N> {
         }
     }
 
-    /// Full-grid planes split by colour.
     /// Full-grid planes split by colour, rows in parallel (`min_rows` per task).
     fn split(planes: [&[f32]; N], w: usize, h: usize, min_rows: usize) -> Self {
         let mut b = Self::zeros(w, h);
@@ -618,7 +617,7 @@ fn warp_row_impl(i1: &[f32], w: usize, h: usize, i: usize, u: &[f32], v: &[f32],
 }
 
 avx2_dispatch! {
-    /// `avg = (a + b) / 2` and `iz = b − a`, lane by lane.
+    /// `avg = a/2 + b/2` and `iz = b − a`, lane by lane.
     fn mean_and_difference / mean_and_difference_avx2 => mean_and_difference_impl(a: &[f32], b: &[f32], avg: &mut [f32], iz: &mut [f32])
 }
 

@@ -19,13 +19,13 @@ the 5-field mean the real-time preset's detector thresholds (it needs z above 5)
 Field k (the flow from frame k to k + 1, 0-based) is scored against the ground truth of
 frame k (1-based k + 1 in the MOTChallenge file).
 """
-import glob
 import sys
 
 import numpy as np
 import pywt
 
-from flo import read_flo
+import emulation
+from emulation import boxes, compensated
 
 
 def cshrink(x, t):
@@ -42,13 +42,9 @@ def iterate(z, t_mu, t_lambda, n=5):
 
 
 def main(run, gt_path):
-    V = np.stack([read_flo(p) for p in sorted(glob.glob(f"{run}/stages/compensated/*.flo"))])
-    V = V[..., 0] + 1j * V[..., 1]
+    V = compensated(run)
     T, H, W = V.shape
-    gt = {}
-    for line in open(gt_path):
-        v = line.split(",")
-        gt[int(v[0]) - 1] = tuple(int(float(x)) for x in v[2:6])
+    gt = boxes(gt_path)
 
     def spatial(f):
         re, sl = pywt.coeffs_to_array(pywt.wavedec2(f.real, "db6", mode="periodization", level=3))
@@ -81,13 +77,7 @@ def main(run, gt_path):
         return back(ur[pos] + 1j * ui[pos])
 
     def contrast(u, k):
-        if k not in gt:
-            return None
-        m = np.abs(u)
-        med = np.median(m)
-        mad = 1.4826 * np.median(np.abs(m - med))
-        x, y, w, h = gt[k]
-        return (m[y : y + h, x : x + w].mean() - med) / mad
+        return emulation.contrast(np.abs(u), gt[k]) if k in gt else None
 
     def median_of(zs):
         return np.median([z for z in zs if z is not None])

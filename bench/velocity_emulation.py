@@ -28,12 +28,12 @@ for three means u of fields k - n + 1 .. k:
 Field k (the flow from frame k to k + 1, 0-based) is scored against the ground truth of
 frame k (1-based k + 1 in the MOTChallenge file).
 """
-import glob
 import sys
 
 import numpy as np
 
-from flo import read_flo
+import emulation
+from emulation import boxes, compensated
 
 
 def shifted(a, dy, dx):
@@ -48,19 +48,12 @@ def shifted(a, dy, dx):
 
 
 def main(run, gt_path):
-    V = np.stack([read_flo(p) for p in sorted(glob.glob(f"{run}/stages/compensated/*.flo"))])
-    V = V[..., 0] + 1j * V[..., 1]
+    V = compensated(run)
     T = len(V)
-    gt = {}
-    for line in open(gt_path):
-        v = line.split(",")
-        gt[int(v[0]) - 1] = tuple(int(float(x)) for x in v[2:6])
+    gt = boxes(gt_path)
 
     def contrast(m, k):
-        med = np.median(m)
-        mad = 1.4826 * np.median(np.abs(m - med))
-        x, y, w, h = gt[k]
-        return (m[y : y + h, x : x + w].mean() - med) / mad
+        return emulation.contrast(m, gt[k])
 
     def mean_along(k, n, vx, vy):
         return sum(shifted(V[k - j].real, vy * j, vx * j) + 1j * shifted(V[k - j].imag, vy * j, vx * j) for j in range(n)) / n
